@@ -18,7 +18,8 @@ from course_lib.grasp import as_grasps, normalize_angle
 from course_lib.metric_view import metric_view
 
 __all__ = ["MetricExplorer", "metric_explorer", "DVSExplorer", "dvs_explorer", "EventWindowExplorer",
-           "event_window_explorer", "RansacExplorer", "ransac_explorer", "RANSAC_ITERATION_STEPS"]
+           "event_window_explorer", "RansacExplorer", "ransac_explorer", "RANSAC_ITERATION_STEPS",
+           "WhiteningExplorer", "whitening_explorer", "HeatmapExplorer", "heatmap_explorer", "HEATMAP_ANGLES_DEG"]
 
 
 class MetricExplorer(W.VBox):
@@ -403,3 +404,209 @@ def ransac_explorer(sample: dict, threshold_mm: float = 10.0, iterations: int = 
     if not 0 < probability < 1:
         raise ValueError(f"probability: expected a number in (0, 1), got {probability!r}")
     return RansacExplorer(sample, float(threshold_mm), int(iterations), int(seed), probability)
+
+
+# ----------------------------------------------------------------------------- the Lenz detector (notebook 05)
+# course_lib.lenz.views imports torch (the SSAE); it is imported inside these functions, so that
+# `import course_lib.widgets` stays quick for the notebooks that do not need it.
+
+
+class WhiteningExplorer(W.VBox):
+    """One grasp patch before and after whitening, with Lenz's mask scaling on or off.
+
+    Controls: ``.mask_scaling`` (``ipywidgets.ToggleButtons``, values True /
+    False) and ``.grasp`` (an ``IntSlider`` over the sample's ground-truth
+    grasps).  Outputs: ``.image`` (``ipywidgets.Image``: the scene, a close-up
+    of the rectangle and the patch per channel, raw and whitened) and
+    ``.report`` (``ipywidgets.HTML``: per channel the visible fraction and
+    the scale factor 1/max(f, 0.6), in ``class="scale-<i>"``).  Every change
+    makes one call into :func:`course_lib.lenz.views.whitening_view`.
+
+    Build it with :func:`whitening_explorer`.
+    """
+
+    def __init__(self, sample: dict, stats, grasps: np.ndarray, grasp_index: int, mask_scaling: bool, channels):
+        from course_lib.lenz.views import grasp_channels
+
+        self._sample = sample
+        self._stats = stats
+        self._grasps = grasps
+        self._channels = grasp_channels(sample, stats.kind) if channels is None else channels
+        style = {"description_width": "100px"}
+        self.mask_scaling = W.ToggleButtons(options=[("on", True), ("off", False)], value=bool(mask_scaling),
+                                            description="mask scaling", style=style)
+        self.grasp = W.IntSlider(value=grasp_index, min=0, max=len(grasps) - 1, step=1, description="grasp",
+                                 style=style, continuous_update=False)
+        self.image = W.Image(format="png", layout=W.Layout(max_width="100%"))
+        self.report = W.HTML()
+        for c in (self.mask_scaling, self.grasp):
+            c.observe(self._update, names="value")
+        super().__init__([W.HBox([self.mask_scaling, self.grasp]), self.image, self.report])
+        self._update()
+
+    def _update(self, change=None) -> None:
+        from course_lib.lenz.views import whitening_view
+
+        self.image.value, self.report.value = whitening_view(
+            self._sample, self._grasps[int(self.grasp.value)], self._stats, bool(self.mask_scaling.value),
+            channels=self._channels)
+
+
+def whitening_explorer(sample: dict, stats, grasp_index: int = 0, mask_scaling: bool = True,
+                       channels=None) -> WhiteningExplorer:
+    """An explorer of Lenz's whitening and its mask scaling on one sample's grasps.
+
+    sample: a sample dict with ``rgb``, ``depth``, ``K`` and ``grasps`` ((M, 5),
+    M >= 1).  stats: fitted ``WhiteningStats`` (``fit_whitening``, or a
+    detector's ``.whitening``).  grasp_index: the grasp shown first.
+    mask_scaling: the toggle's first state.  channels: the sample's
+    ``views.grasp_channels(sample, stats.kind)``, if already computed.
+
+    Returns a :class:`WhiteningExplorer` (an ``ipywidgets.VBox``): display it,
+    or set ``.mask_scaling.value`` / ``.grasp.value`` and read ``.report.value``.
+
+    >>> from course_lib.datasets.synthetic import render_scene
+    >>> from course_lib.lenz.patches import extract_patches
+    >>> from course_lib.lenz.views import grasp_channels
+    >>> from course_lib.lenz.whitening import fit_whitening
+    >>> s = render_scene(0)
+    >>> ch, ok = grasp_channels(s)
+    >>> stats = fit_whitening(*extract_patches(ch, s["grasps"], 24, valid=ok))
+    >>> app = whitening_explorer(s, stats, channels=(ch, ok))
+    >>> app.mask_scaling.value = False
+    >>> 'class="scale-0">1.000<' in app.report.value
+    True
+    """
+    from course_lib.lenz.whitening import WhiteningStats
+
+    if not isinstance(sample, dict) or any(k not in sample for k in ("rgb", "depth", "K", "grasps")):
+        raise ValueError("sample: expected a sample dict with 'rgb', 'depth', 'K' and 'grasps'")
+    if not isinstance(stats, WhiteningStats):
+        raise ValueError(f"stats: expected WhiteningStats (fit_whitening), got {type(stats).__name__}")
+    grasps = as_grasps(sample["grasps"], "sample['grasps']")[:, :5]
+    if len(grasps) == 0:
+        raise ValueError("sample: 'grasps' is empty; the explorer needs at least one grasp")
+    if isinstance(grasp_index, bool) or int(grasp_index) != grasp_index or not 0 <= grasp_index < len(grasps):
+        raise ValueError(f"grasp_index: expected an integer in [0, {len(grasps)}), got {grasp_index!r}")
+    return WhiteningExplorer(sample, stats, grasps, int(grasp_index), bool(mask_scaling), channels)
+
+
+#: The heat-map explorer's angles: Lenz's 0, 15, ..., 165 degrees.
+HEATMAP_ANGLES_DEG = tuple(range(0, 180, 15))
+
+
+class HeatmapExplorer(W.VBox):
+    """The sliding window's scores over position, for one angle and size at a time.
+
+    Controls: ``.theta`` (an ``IntSlider``, 0..165 degrees in steps of 15,
+    Lenz's angles), ``.w`` (a ``SelectionSlider``: ``'all'``, the best of
+    every size of the grid at each position, or one of the detector's
+    openings, pixels) and ``.segment`` (a ``Dropdown`` of the segments).
+    Outputs: ``.image`` (``ipywidgets.Image``: the heat map over the scene,
+    the best rectangle in magenta) and ``.report`` (``ipywidgets.HTML``).
+    Every change makes one call into :func:`course_lib.lenz.views.heatmap_view`.
+
+    Build it with :func:`heatmap_explorer`.
+    """
+
+    def __init__(self, detector, sample: dict, segments: list, labels: list[str], segment_index: int,
+                 theta_deg: int, widths: list[float], w, h, step_px, net: str, channels):
+        self._detector = detector
+        self._sample = sample
+        self._segments = segments
+        self._h = h
+        self._step_px = step_px
+        self._net = net
+        self._channels = channels
+        style = {"description_width": "90px"}
+        layout = W.Layout(width="420px")
+        self.theta = W.IntSlider(value=theta_deg, min=0, max=165, step=15, description="θ (°)", style=style,
+                                 layout=layout, continuous_update=False)
+        self.w = W.SelectionSlider(options=[("all", "all")] + [(f"{v:g}", v) for v in widths], value=w,
+                                   description="w (px)", style=style, layout=layout, continuous_update=False)
+        self.segment = W.Dropdown(options=[(lbl, i) for i, lbl in enumerate(labels)], value=segment_index,
+                                  description="segment", style=style, layout=layout)
+        wid = np.asarray(sample["rgb"]).shape[1]
+        self.image = W.Image(format="png", layout=W.Layout(max_width="100%"))
+        if wid < 480:
+            self.image.width = str(2 * wid)
+        self.report = W.HTML()
+        for c in (self.theta, self.w, self.segment):
+            c.observe(self._update, names="value")
+        super().__init__([W.HBox([self.image, W.VBox([self.theta, self.w, self.segment, self.report])])])
+        self._update()
+
+    def _update(self, change=None) -> None:
+        from course_lib.lenz.views import heatmap_view
+
+        w = None if self.w.value == "all" else float(self.w.value)
+        self.image.value, self.report.value = heatmap_view(
+            self._detector, self._sample, self._segments[int(self.segment.value)], float(self.theta.value),
+            w, self._h if w is not None else None, self._step_px, net=self._net, channels=self._channels)
+
+
+def heatmap_explorer(detector, sample: dict, segment_index: int = 0, *, segments=None, theta_deg: int = 0,
+                     w="all", h: float | None = None, step_px: float | None = None,
+                     net: str = "large") -> HeatmapExplorer:
+    """An explorer of the sliding window's score heat map on one sample.
+
+    detector: a ``LenzDetector`` (its ``net`` network scores; its channels
+    of the sample are computed once here) or a ``score_fn(grasps (N, 5)) ->
+    (N,)``.  sample: a sample dict (``rgb``; ``depth`` and ``K`` for a
+    detector).  segments: the segments to choose from (``Segment`` objects
+    or (H, W) masks); None: ``detector.segments(sample)`` for a detector,
+    the sample's object masks otherwise.  segment_index: the one shown
+    first.  theta_deg: the starting angle, one of 0, 15, ..., 165.  w: the
+    starting opening: 'all' (the best score over every size of the grid,
+    at each position) or one of the detector's ``search['widths_px']`` (a
+    score function uses ``search.DEFAULT_WIDTHS_PX``).  h: the jaw size
+    with one opening (None: the smallest of the detector's; 'all' uses
+    every jaw size).  step_px: the centre spacing (None: the detector's).
+
+    Returns a :class:`HeatmapExplorer` (an ``ipywidgets.VBox``): display it,
+    or set ``.theta.value`` / ``.w.value`` and read ``.image.value``.
+
+    >>> m = np.zeros((60, 80), bool); m[20:40, 20:60] = True
+    >>> app = heatmap_explorer(lambda g: np.sin(g[:, 4]) ** 2, {"rgb": np.zeros((60, 80, 3), np.uint8)},
+    ...                        segments=[m])
+    >>> app.theta.value = 90     # openings at 90 degrees score sin^2 = 1
+    >>> 'class="best-score">1.000<' in app.report.value
+    True
+    """
+    from course_lib.lenz import views
+    from course_lib.lenz.search import DEFAULT_WIDTHS_PX
+
+    if not isinstance(sample, dict) or "rgb" not in sample:
+        raise ValueError("sample: expected a sample dict with 'rgb'")
+    is_detector = views._is_detector(detector)
+    if not is_detector and not callable(detector):
+        raise ValueError(f"detector: expected a LenzDetector or a callable score_fn, got {type(detector).__name__}")
+    if segments is None:
+        if is_detector:
+            segments = detector.segments(sample)
+        else:
+            segments = [np.asarray(o["mask"], bool) for o in sample.get("objects", [])]
+    segments = [s for s in segments if np.asarray(getattr(s, "mask", s)).any()]
+    if not segments:
+        raise ValueError("segments: no non-empty segment to search")
+    if isinstance(segment_index, bool) or int(segment_index) != segment_index or not 0 <= segment_index < len(segments):
+        raise ValueError(f"segment_index: expected an integer in [0, {len(segments)}), got {segment_index!r}")
+    if theta_deg not in HEATMAP_ANGLES_DEG:
+        raise ValueError(f"theta_deg: expected one of {list(HEATMAP_ANGLES_DEG)}, got {theta_deg!r}")
+    widths = [float(v) for v in (views._search_setting(detector, "widths_px", DEFAULT_WIDTHS_PX))]
+    if h is None:
+        h = float(min(views._search_setting(detector, "heights_px", views.DEFAULT_HEIGHTS_PX)))
+    widths = [v for v in widths if v >= h] or [float(h)]
+    if isinstance(w, str) and w == "all":
+        pass
+    elif isinstance(w, (int, float, np.number)) and not isinstance(w, bool) and float(w) in widths:
+        w = float(w)
+    else:
+        raise ValueError(f"w: expected 'all' or one of the widths {widths}, got {w!r}")
+    labels = []
+    for i, s in enumerate(segments):
+        verdict = "" if not hasattr(s, "graspable") else (" (graspable)" if s.graspable else " (not graspable)")
+        labels.append(f"segment {i}{verdict}, {int(np.count_nonzero(getattr(s, 'mask', s)))} px")
+    channels = detector.channels(sample) if is_detector else None
+    return HeatmapExplorer(detector, sample, list(segments), labels, int(segment_index), int(theta_deg), widths,
+                           w, h, step_px, net, channels)

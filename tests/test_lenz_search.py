@@ -364,3 +364,36 @@ def test_neighbourhood_vote_counts_the_27_cells():
     assert np.allclose(neighbourhood_vote(np.concatenate([cells[[centre]], other]), [0.9, 1, 1], step)[0], 0.9 / 27)
     wrap = np.array([[0, 0, 10, 5, np.radians(-90.0)], [0, 0, 10, 5, np.radians(75.0)]])
     assert np.allclose(neighbourhood_vote(wrap, [1.0, 1.0], step), 2 / 27)
+
+
+def test_completion_round_scores_the_best_cells_missing_neighbours():
+    shape = (120, 160)
+    m = bar_mask(shape, x=(30, 130), y=(48, 72))
+    f, _ = bump()
+    plain = closed_loop_search(f, [m], shape, seed=0)
+    done = closed_loop_search(f, [m], shape, seed=0, n_complete=5)
+    step = lenz_step_px(shape)
+    grid = sliding_window_candidates([m], shape)
+    # the rounds before it are the same search; the completion round comes last and is marked
+    assert len(done.history) == len(plain.history) + 1 and done.history[-1]["completion"]
+    last = done.history[-1]
+    assert done.n_evaluations == plain.n_evaluations + len(last["scores"]) > plain.n_evaluations
+    # it scores valid, not yet scored grid cells, one step from one of the 5 best in x, y and angle
+    before = {tuple(np.round(r, 6)) for h in plain.history for r in h["candidates"]}
+    cells = {tuple(np.round(r, 6)) for r in grid}
+    new = [tuple(np.round(r, 6)) for r in last["candidates"]]
+    assert all(c in cells and c not in before for c in new) and len(set(new)) == len(new)
+    best = plain.grasps[:5, :5]
+    dt = np.radians(15.0)
+    for c in last["candidates"]:
+        near = ((np.abs(best[:, 0] - c[0]) <= step + 1e-6) & (np.abs(best[:, 1] - c[1]) <= step + 1e-6)
+                & (angle_diff(best, c[None])[:, 0] <= dt + 1e-6) & (best[:, 2] == c[2]) & (best[:, 3] == c[3]))
+        assert near.any()
+    # so the vote around the best cell sees every valid neighbour of it scored
+    b = plain.grasps[0, :5]
+    ring = grid[(np.abs(grid[:, 0] - b[0]) <= step + 1e-6) & (np.abs(grid[:, 1] - b[1]) <= step + 1e-6)
+                & (angle_diff(grid, b[None])[:, 0] <= dt + 1e-6) & (grid[:, 2] == b[2]) & (grid[:, 3] == b[3])]
+    scored = before | set(new)
+    assert all(tuple(np.round(r, 6)) in scored for r in ring)
+    with pytest.raises(ValueError, match="n_complete"):
+        closed_loop_search(f, [m], shape, seed=0, n_complete=-1)

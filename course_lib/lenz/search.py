@@ -65,6 +65,7 @@ __all__ = [
     "sliding_window_candidates",
     "neighbourhood_vote",
     "exhaustive_search",
+    "rank",
     "rerank",
     "cascade_search",
     "angle_mean_std",
@@ -483,17 +484,34 @@ def exhaustive_search(candidates, score_fn: Callable, segment=None, top_k: int |
     return _finish(g, p, seg, "exhaustive", {"score": len(candidates)}, vote_step_px, top_k)
 
 
-def rerank(finalists, score_fn: Callable, segment=None, vote_step_px: float | None = None):
-    """The second stage of the cascade: re-score the finalists with the large network and rank them.
+def rank(grasps, probability, segment=None, vote_step_px: float | None = None):
+    """Rank scored rectangles: by probability, or by their :func:`neighbourhood_vote` among themselves.
 
-    finalists: (K, 5); score_fn: ``(K, 5) -> (K,)``.  vote_step_px: rank by
-    :func:`neighbourhood_vote` among the finalists (None: by probability).
+    grasps: (K, 5); probability: (K,); segment: (K,) or None.
+    Returns ``(grasps (K, 6), segment (K,), probability (K,))``, best first
+    (column 5: the vote when ``vote_step_px`` is set, else the probability;
+    ties by the probability).
+
+    >>> rows, seg, p = rank([[0, 0, 8, 4, 0.0], [5, 0, 8, 4, 0.0], [50, 0, 8, 4, 0.0]], [0.6, 0.6, 0.9], vote_step_px=5)
+    >>> rows[:, 0].tolist(), p.tolist()
+    ([0.0, 5.0, 50.0], [0.6, 0.6, 0.9])
+    """
+    g, seg = _candidate_args(grasps, segment)
+    p = np.asarray(probability, dtype=np.float64).reshape(-1)
+    if p.shape != (len(g),):
+        raise ValueError(f"probability: expected {len(g)} values, got shape {p.shape}")
+    r = _finish(g, p, seg, "rank", {}, vote_step_px)
+    return r.grasps, r.segment, r.probability
+
+
+def rerank(finalists, score_fn: Callable, segment=None, vote_step_px: float | None = None):
+    """The second stage of the cascade: re-score the finalists with the large network and :func:`rank` them.
+
+    finalists: (K, 5); score_fn: ``(K, 5) -> (K,)``, called once.
     Returns ``(grasps (K, 6), segment (K,), probability (K,))``, best first.
     """
     g, seg = _candidate_args(finalists, segment)
-    p = _scores(score_fn, g, "score_large")
-    r = _finish(g, p, seg, "rerank", {}, vote_step_px)
-    return r.grasps, r.segment, r.probability
+    return rank(g, _scores(score_fn, g, "score_large"), seg, vote_step_px)
 
 
 def cascade_search(candidates, score_small: Callable, score_large: Callable, segment=None,
@@ -730,6 +748,7 @@ def closed_loop_search(
     heights_px: Sequence[float] = DEFAULT_HEIGHTS_PX,
     step_px: float | None = None,
     snap_to_grid: bool = True,
+    n_complete: int = 0,
     min_mask_fraction: float = 0.5,
     pad_px: float = 20.0,
     graspable_only: bool = True,
@@ -747,15 +766,17 @@ def closed_loop_search(
     and along the long axis), plus ``n_grid_seed`` rectangles drawn at
     random from a coarse sliding-window grid (twice the centre step, every
     other one of the angles, ``widths_px`` x ``heights_px``).  Rounds 1 to
-    ``n_iter``: the elites are the best ``elite_frac`` of the rectangles
-    scored in the last round plus the previous elites (so the best so far is
-    never lost; at least 2); they are clustered greedily (same segment,
-    centres within half the opening, angles within 30 degrees; at most
-    ``max_components`` clusters) and each cluster gets a diagonal Gaussian
-    over (x, y, theta, log w, log h), the angle's mean and spread taken on
-    the circle of period pi (:func:`angle_mean_std`); ``n_samples`` new
-    rectangles per segment are drawn from the mixture, each cluster's share
-    in proportion to its elites' summed score.  A drawn rectangle is kept
+    ``n_iter``, for each segment on its own (so that every object keeps
+    being explored, as the sliding window explores every object): the
+    elites are the best ``elite_frac`` of the segment's rectangles scored
+    in the last round plus its previous elites (so the best so far is never
+    lost; at least 2); they are clustered greedily (centres within half the
+    opening, angles within 30 degrees; at most ``max_components`` clusters)
+    and each cluster gets a diagonal Gaussian over (x, y, theta, log w,
+    log h), the angle's mean and spread taken on the circle of period pi
+    (:func:`angle_mean_std`); ``n_samples`` new rectangles are drawn from
+    the segment's mixture, each cluster's share in proportion to its
+    elites' summed score.  A drawn rectangle is kept
     only if valid (:func:`valid_candidates` on its cluster's segment, with
     ``min_mask_fraction``); invalid ones are redrawn (up to 6 tries) and
     never scored.
@@ -766,7 +787,11 @@ def closed_loop_search(
     subset of the very candidates the exhaustive search scores, and
     :func:`neighbourhood_vote` applies to its result; the spreads then have
     floors of half a cell.  Without snapping the floors are 0.75 px, 2
-    degrees, 4 % in w and 3 % in h.
+    degrees, 4 % in w and 3 % in h.  n_complete (with snapping): after the
+    last round, one more round scores the not-yet-scored grid neighbours
+    (one step in x, y and angle, :func:`neighbourhood_vote`'s 27 cells) of
+    the ``n_complete`` best cells so far, so that a vote over the result
+    sees their neighbourhoods whole.
 
     seed: int or ``numpy.random.Generator``; the same seed and scores give
     the same search.  top_k: keep the best k rows of the result (None: all).
@@ -777,7 +802,8 @@ def closed_loop_search(
     (M, 5) and ``'scores'`` (M,) of that round, ``'segment'`` (M,), and,
     for the Gaussians fitted after it, ``'elites'`` (E, 6), ``'means'`` (K, 5)
     and ``'stds'`` (K, 5) as ``[x, y, w, h, theta]`` (w, h: the exp of the
-    log means; their stds are of log w and log h) and ``'weights'`` (K,).
+    log means; their stds are of log w and log h), ``'weights'`` (K,) and
+    ``'component_segment'`` (K,), the segment of each Gaussian.
 
     >>> m = np.zeros((80, 80), bool); m[30:50, 20:60] = True
     >>> r = closed_loop_search(lambda g: np.exp(-np.hypot(g[:, 0] - 40, g[:, 1] - 40) / 5), [m], m.shape, seed=1)
@@ -826,9 +852,7 @@ def closed_loop_search(
     cand_seg = np.concatenate(seed_seg) if seed_seg else np.zeros(0, np.int64)
 
     all_g, all_s, all_seg, history = [], [], [], []
-    elites = np.zeros((0, 5))
-    elite_s = np.zeros(0)
-    elite_seg = np.zeros(0, np.int64)
+    elites = {index: (np.zeros((0, 5)), np.zeros(0)) for index in masks}  # per segment: rectangles, scores
     n_scored = 0
     for it in range(n_iter + 1):
         s = _scores(score_fn, cand, "score_fn")
@@ -838,29 +862,73 @@ def closed_loop_search(
         all_seg.append(cand_seg)
         entry = {"iteration": it, "candidates": cand.copy(), "scores": s.copy(), "segment": cand_seg.copy()}
         history.append(entry)
-        if it == n_iter or len(cand) + len(elites) == 0:
+        if it == n_iter or len(cand) == 0:
             break
-        # the elites: the best fraction of this round, plus the last elites
-        n_elite = max(2, int(math.ceil(elite_frac * len(cand))))
-        top = np.argsort(-s, kind="stable")[:n_elite]
-        pool_g = np.concatenate([elites, cand[top]])
-        pool_s = np.concatenate([elite_s, s[top]])
-        pool_seg = np.concatenate([elite_seg, cand_seg[top]])
-        order = np.argsort(-pool_s, kind="stable")[:max(n_elite, 2)]
-        elites, elite_s, elite_seg = pool_g[order], pool_s[order], pool_seg[order]
-        comps = _fit_components(elites, elite_s, elite_seg, max_components, step, min_std)
-        entry["elites"] = np.column_stack([elites, elite_s])
-        entry["means"] = _from_params(np.array([c.mean for c in comps]))
-        entry["stds"] = np.array([[c.std[0], c.std[1], c.std[3], c.std[4], c.std[2]] for c in comps])
-        entry["weights"] = np.array([c.weight for c in comps])
-        cand, cand_seg = _sample_mixture(comps, masks, shape, frac, n_samples * len(regions), rng, grid, seen)
+        # per segment, the elites (the best fraction of this round plus the last elites), a mixture, new samples
+        comps_all, new_g, new_seg, elite_rows = [], [], [], []
+        for index in masks:
+            mine = cand_seg == index
+            if not mine.any() and len(elites[index][0]) == 0:
+                continue
+            n_elite = max(2, int(math.ceil(elite_frac * int(mine.sum()))))
+            top = np.flatnonzero(mine)[np.argsort(-s[mine], kind="stable")[:n_elite]]
+            pool_g = np.concatenate([elites[index][0], cand[top]])
+            pool_s = np.concatenate([elites[index][1], s[top]])
+            order = np.argsort(-pool_s, kind="stable")[:n_elite]
+            elites[index] = (pool_g[order], pool_s[order])
+            seg_ids = np.full(len(order), index, np.int64)
+            comps = _fit_components(elites[index][0], elites[index][1], seg_ids, max_components, step, min_std)
+            g_new, s_new = _sample_mixture(comps, masks, shape, frac, n_samples, rng, grid, seen)
+            comps_all += comps
+            elite_rows.append(np.column_stack([elites[index][0], elites[index][1]]))
+            new_g.append(g_new)
+            new_seg.append(s_new)
+        if not comps_all:
+            break
+        entry["elites"] = np.concatenate(elite_rows)
+        entry["means"] = _from_params(np.array([c.mean for c in comps_all]))
+        entry["stds"] = np.array([[c.std[0], c.std[1], c.std[3], c.std[4], c.std[2]] for c in comps_all])
+        entry["weights"] = np.array([c.weight for c in comps_all])
+        entry["component_segment"] = np.array([c.segment for c in comps_all], dtype=np.int64)
+        cand, cand_seg = np.concatenate(new_g), np.concatenate(new_seg)
 
     g = np.concatenate(all_g) if all_g else np.zeros((0, 5))
     s = np.concatenate(all_s) if all_s else np.zeros(0)
     seg = np.concatenate(all_seg) if all_seg else np.zeros(0, np.int64)
+    n_complete = _count(n_complete, "n_complete", 0)
+    if n_complete and grid is not None and len(g):
+        cand, cand_seg = _neighbours(g, s, seg, n_complete, grid, masks, shape, frac, seen)
+        sc = _scores(score_fn, cand, "score_fn")
+        n_scored += len(cand)
+        history.append({"iteration": len(history), "completion": True, "candidates": cand.copy(),
+                        "scores": sc.copy(), "segment": cand_seg.copy()})
+        g, s, seg = np.concatenate([g, cand]), np.concatenate([s, sc]), np.concatenate([seg, cand_seg])
     res = _finish(g, s, seg, "closed_loop", {"score": n_scored}, None, top_k, history=history)
     res.first_stage = np.column_stack([g, s]) if len(g) else np.zeros((0, 6))
     return res
+
+
+def _neighbours(g, s, seg, n_best: int, grid: _Grid, masks: dict, shape, frac: float, seen: set):
+    """The valid, not yet scored grid cells within one step (x, y, angle) of the n_best best cells."""
+    best = np.argsort(-s, kind="stable")[:n_best]
+    dt = float(np.mean(np.diff(grid.theta))) if len(grid.theta) > 1 else 0.0
+    offsets = np.array([(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1)
+                        if (i, j, k) != (0, 0, 0)], dtype=np.float64)
+    out, owner = [], []
+    for b in best:
+        c = np.repeat(g[b][None, :], len(offsets), axis=0)
+        c[:, 0] += offsets[:, 0] * grid.step
+        c[:, 1] += offsets[:, 1] * grid.step
+        c[:, 4] = normalize_angle(c[:, 4] + offsets[:, 2] * dt)
+        c, key = grid.snap(c)
+        ok = valid_candidates(c, masks[int(seg[b])], shape, frac)
+        c, key = _new_cells(c[ok], key[ok], seen)
+        seen.update(int(q) for q in key)
+        out.append(c)
+        owner.append(np.full(len(c), int(seg[b]), np.int64))
+    if not out:
+        return np.zeros((0, 5)), np.zeros(0, np.int64)
+    return np.concatenate(out), np.concatenate(owner)
 
 
 def _sample_mixture(comps: list[_Component], masks: dict, shape, frac: float, n: int,

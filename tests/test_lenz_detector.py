@@ -1,0 +1,259 @@
+"""Tests for course_lib.lenz.detector: predictions, checkpoints, training rectangles and a tiny training run.
+
+A tiny detector (patch size 12, networks of 8 + 8 hidden units, one or two
+epochs) is trained once on six scenes of data/tiny; nothing here asserts an
+accuracy, only that every stage runs and its outputs are well formed.  The
+shipped checkpoint, data/checkpoints/lenz.pt, is loaded and run on a tiny
+scene.
+"""
+
+import numpy as np
+import pytest
+import torch
+
+from course_lib.datasets import load
+from course_lib.lenz.detector import (
+    DEFAULT_CHECKPOINT,
+    LenzDetector,
+    split_scenes,
+    synthetic_object_ids,
+    train_lenz,
+    training_rectangles,
+    unlabelled_rectangles,
+)
+from course_lib.lenz.search import mask_fraction
+from course_lib.metrics import grasp_correct
+
+TINY_TRAIN = dict(size=12, small_sizes=(8, 8), large_sizes=(8, 8), pretrain_epochs=1, finetune_epochs=2,
+                  n_random=16, n_unlabelled=4, hard_negative_rounds=1, hard_negative_scenes=2,
+                  hard_negative_epochs=1, progress=False)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def one_torch_thread():
+    """Tiny matrices run far faster on one thread when pytest -n 2 shares the cores."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    ds = load("tiny")
+    return [ds[i] for i in range(len(ds))]
+
+
+@pytest.fixture(scope="module")
+def detector(tiny, one_torch_thread):
+    notes = []
+    det = train_lenz(tiny[:6], val_samples=tiny[6:8], seed=0, log=notes.append, **TINY_TRAIN)
+    det.notes = notes
+    return det
+
+
+def a_scene(tiny):
+    """A test scene with an object the segmentation calls graspable (data/tiny's scene 10)."""
+    return tiny[10]
+
+
+# --------------------------------------------------------------------------
+# predict
+
+
+@pytest.mark.parametrize("search", ["cascade", "exhaustive", "closed_loop"])
+def test_predict_returns_sorted_probabilities_with_counts(detector, tiny, search):
+    s = a_scene(tiny)
+    p = detector.predict(s, search)
+    assert p.ndim == 2 and p.shape[1] == 6 and 0 < len(p) <= 100
+    assert np.all(np.isfinite(p))
+    assert np.all((p[:, 5] > 0) & (p[:, 5] < 1))
+    assert np.all(np.diff(p[:, 5]) <= 0)
+    assert np.all((p[:, 4] >= -np.pi / 2) & (p[:, 4] < np.pi / 2))
+    st = detector.last_stats
+    assert st["search"] == search and st["n_evaluations"] == st["n_small"] + st["n_large"]
+    if search == "cascade":
+        assert st["n_small"] == st["n_candidates"] > 100 and st["n_large"] == 100
+    elif search == "exhaustive":
+        assert st["n_small"] == 0 and st["n_large"] == st["n_candidates"]
+    else:  # the small net drives the loop, the large one re-scores its best 100
+        assert st["n_small"] > 100 and st["n_large"] == 100
+        assert st["n_small"] == len(detector.last_result.first_stage)
+    # every prediction lies at least half on a searched segment
+    segs = detector.searched(detector.segments(s))
+    union = np.logical_or.reduce([sg.mask for sg in segs])
+    assert np.all(mask_fraction(p[:, :5], union) >= 0.5)
+    # the scores are neighbourhood votes of the large network's probabilities, which are kept beside them
+    prob = detector.last_result.probability
+    ch, ok = detector.channels(s)
+    assert np.allclose(detector.score(ch, ok, p[:5, :5], "large"), prob[:5], rtol=1e-5, atol=1e-9)
+    assert np.all(p[:, 5] <= prob + 1e-12)
+
+
+def test_without_the_vote_the_score_is_the_probability(detector, tiny):
+    plain = LenzDetector(detector.whitening, detector.small, detector.large, search={**detector.search, "vote": False})
+    p = plain.predict(a_scene(tiny), "cascade")
+    assert np.array_equal(p[:, 5], plain.last_result.probability)
+    voted = detector.predict(a_scene(tiny), "cascade")
+    assert np.allclose(np.sort(p[:, 5]), np.sort(detector.last_result.probability))
+    assert not np.array_equal(voted[:, 5], p[:, 5])
+
+
+def test_closed_loop_asks_far_fewer_questions_than_the_grid(detector, tiny):
+    s = a_scene(tiny)
+    detector.predict(s, "exhaustive")
+    n_grid = detector.last_stats["n_evaluations"]
+    detector.predict(s, "closed_loop")
+    assert detector.last_stats["n_evaluations"] * 4 < n_grid
+    history = detector.last_result.history
+    rounds = [h for h in history if not h.get("completion")]
+    assert len(rounds) == detector.search["closed_loop_iter"] + 1
+    # with the vote on, one last round scores the best cells' grid neighbours
+    assert detector.search["vote"] and history[-1].get("completion")
+    assert sum(len(h["scores"]) for h in history) == detector.last_stats["n_small"]
+
+
+def test_predict_without_objects_is_empty(detector, tiny):
+    s = dict(a_scene(tiny))
+    depth = np.full(s["depth"].shape, 0.7, np.float32)  # a bare table, square to the camera
+    p = detector.predict({**s, "depth": depth}, "cascade")
+    assert p.shape == (0, 6)
+    assert detector.last_stats["n_evaluations"] == 0
+
+
+def test_bad_arguments_name_themselves(detector, tiny, tmp_path):
+    with pytest.raises(ValueError, match="search"):
+        detector.predict(a_scene(tiny), "sideways")
+    with pytest.raises(ValueError, match="net"):
+        detector.score(np.zeros((4, 4, 7), np.float32), np.ones((4, 4, 7), bool), np.zeros((1, 5)), "medium")
+    with pytest.raises(ValueError, match="sample"):
+        detector.predict({"rgb": a_scene(tiny)["rgb"]})
+    with pytest.raises(ValueError, match="small"):
+        LenzDetector(detector.whitening, detector.large.__class__([l for l in detector.small.layers[1:]]),
+                     detector.large)
+    with pytest.raises(ValueError, match="search"):
+        LenzDetector(detector.whitening, detector.small, detector.large, search={"stride": 3})
+
+
+def test_fallback_searches_every_segment_only_when_none_is_graspable(detector):
+    class Seg:
+        def __init__(self, graspable):
+            self.graspable = graspable
+
+    a, b, c = Seg(False), Seg(True), Seg(False)
+    assert detector.searched([a, b, c]) == [b]
+    assert detector.searched([a, c]) == [a, c]
+    strict = LenzDetector(detector.whitening, detector.small, detector.large, search={"segments": "graspable"})
+    assert strict.searched([a, c]) == []
+
+
+# --------------------------------------------------------------------------
+# checkpoints
+
+
+def test_checkpoint_round_trip_gives_identical_predictions(detector, tiny, tmp_path):
+    path = detector.save(tmp_path / "lenz.pt")
+    state = torch.load(path, weights_only=True)  # plain values and tensors only
+    assert state["format"] == "course_lib.lenz.LenzDetector" and state["kind"] == "lenz"
+    again = LenzDetector.from_checkpoint(path)
+    s = a_scene(tiny)
+    for search in ("cascade", "closed_loop"):
+        assert np.array_equal(detector.predict(s, search), again.predict(s, search))
+    assert again.info["n_train_scenes"] == 6 and again.search == detector.search
+
+
+def test_save_refuses_to_overwrite(detector, tmp_path):
+    path = tmp_path / "mine.pt"
+    path.write_bytes(b"my own file")
+    with pytest.raises(FileExistsError, match="overwrite"):
+        detector.save(path)
+    assert path.read_bytes() == b"my own file"
+    detector.save(path, overwrite=True)
+    assert LenzDetector.from_checkpoint(path).size == 12
+
+
+def test_from_checkpoint_says_what_is_wrong(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no-such.pt"):
+        LenzDetector.from_checkpoint(tmp_path / "no-such.pt")
+    other = tmp_path / "other.pt"
+    torch.save({"kind": "MaskCentreBaseline", "w": 1.0}, other)
+    with pytest.raises(ValueError, match="other.pt"):
+        LenzDetector.from_checkpoint(other)
+    junk = tmp_path / "junk.pt"
+    junk.write_text("not a checkpoint")
+    with pytest.raises(ValueError, match="junk.pt"):
+        LenzDetector.from_checkpoint(junk)
+
+
+def test_shipped_checkpoint_finds_a_grasp_on_an_object(tiny):
+    """data/checkpoints/lenz.pt (trained on the small synthetic set) on a tiny scene it never saw."""
+    det = LenzDetector.from_checkpoint(DEFAULT_CHECKPOINT)
+    assert DEFAULT_CHECKPOINT.stat().st_size <= 5_000_000
+    assert det.size == 24 and [l.n_hidden for l in det.large.layers] == [200, 200]
+    s = a_scene(tiny)
+    p = det.predict(s)
+    assert len(p) > 0
+    objects = np.logical_or.reduce([o["mask"] for o in s["objects"]])
+    assert mask_fraction(p[:1, :5], objects)[0] >= 0.4
+
+
+# --------------------------------------------------------------------------
+# training
+
+
+def test_tiny_training_records_what_it_did(detector):
+    info = detector.info
+    assert info["n_train_scenes"] == 6 and info["seed"] == 0
+    assert info["n_positive"] > 0 and info["n_negative"] > info["n_positive"] / 4
+    assert 0.0 <= info["val_accuracy"] <= 1.0
+    assert [l.n_hidden for l in detector.small.layers] == [8, 8]
+    assert any("training patches" in n for n in detector.notes)
+    assert set(info["seconds"]) >= {"patches", "pretrain", "finetune", "total"}
+
+
+def test_training_is_seeded(tiny):
+    kw = dict(TINY_TRAIN, hard_negative_rounds=0, finetune_epochs=1)
+    a = train_lenz(tiny[:2], seed=5, **kw)
+    b = train_lenz(tiny[:2], seed=5, **kw)
+    assert torch.equal(a.large.out.weight, b.large.out.weight)
+    assert np.array_equal(a.whitening.feature_mean, b.whitening.feature_mean)
+
+
+def test_without_pretraining_the_layers_keep_their_initial_weights(tiny):
+    kw = dict(TINY_TRAIN, hard_negative_rounds=0, finetune_epochs=1)
+    det = train_lenz(tiny[:2], seed=1, pretrain=False, structured=False, mask_scaling=False, **kw)
+    assert det.info["pretrain"] is False and det.mask_scaling is False
+    assert not det.small.layers[0].structured
+    assert not hasattr(det.small.layers[0], "history")  # never pre-trained
+
+
+def test_training_rectangles_are_labelled_by_the_metric(tiny):
+    s = tiny[3]
+    g, y, src = training_rectangles(s, n_random=60, rng=0)
+    assert g.shape == (len(y), 5) and len(src) == len(y)
+    pos = s["grasps"]
+    assert np.array_equal(g[src == "positive"], pos)
+    assert np.all(y[np.isin(src, ["positive", "jitter"])] == 1)
+    assert np.all(y[np.isin(src, ["negative", "near_miss"])] == 0)
+    rnd = src == "random"
+    assert rnd.sum() > 10
+    # a random negative matches no positive; a random positive matches one closely
+    assert not grasp_correct(g[rnd & (y == 0)], pos).any()
+    assert grasp_correct(g[rnd & (y == 1)], pos, iou_thr=0.5, angle_thr_deg=15).all()
+    assert not grasp_correct(g[src == "near_miss"], pos).any()
+    objects = np.logical_or.reduce([o["mask"] for o in s["objects"]])
+    assert np.all(mask_fraction(g[rnd], objects) >= 0.5)
+    u = unlabelled_rectangles(s, 20, rng=0)
+    assert u.shape == (20, 5) and np.all(mask_fraction(u, objects) >= 0.1)
+    g2, _, _ = training_rectangles(s, n_random=60, rng=0)
+    assert np.array_equal(g, g2)
+
+
+def test_split_is_object_wise_and_complete(tiny):
+    parts = split_scenes(tiny, seed=0)
+    allpos = np.concatenate([parts["train"], parts["val"], parts["test"]])
+    assert sorted(allpos.tolist()) == list(range(len(tiny)))
+    ids = synthetic_object_ids(tiny)
+    seen = {o for i in parts["train"] for o in ids[i]}
+    assert not seen & {o for i in parts["test"] for o in ids[i]}
+    assert len(parts["val"]) > 0 and len(parts["test"]) > 0
