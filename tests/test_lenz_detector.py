@@ -21,7 +21,7 @@ from course_lib.lenz.detector import (
     training_rectangles,
     unlabelled_rectangles,
 )
-from course_lib.lenz.search import mask_fraction
+from course_lib.lenz.search import lenz_step_px, mask_fraction, neighbourhood_vote
 from course_lib.metrics import grasp_correct
 
 TINY_TRAIN = dict(size=12, small_sizes=(8, 8), large_sizes=(8, 8), pretrain_epochs=1, finetune_epochs=2,
@@ -83,11 +83,20 @@ def test_predict_returns_sorted_probabilities_with_counts(detector, tiny, search
     segs = detector.searched(detector.segments(s))
     union = np.logical_or.reduce([sg.mask for sg in segs])
     assert np.all(mask_fraction(p[:, :5], union) >= 0.5)
-    # the scores are neighbourhood votes of the large network's probabilities, which are kept beside them
-    prob = detector.last_result.probability
+    # the scores are neighbourhood votes of the large network's probabilities, which are kept beside them,
+    # averaged (cascade, closed loop) with the small network's vote over every rectangle it scored
+    res = detector.last_result
+    prob = res.probability
     ch, ok = detector.channels(s)
     assert np.allclose(detector.score(ch, ok, p[:5, :5], "large"), prob[:5], rtol=1e-5, atol=1e-9)
-    assert np.all(p[:, 5] <= prob + 1e-12)
+    step = lenz_step_px(s["depth"].shape)
+    fin = res.grasps[:, :5]
+    expected = neighbourhood_vote(fin, prob, step)
+    if search != "exhaustive":
+        fs = res.first_stage
+        assert np.allclose(detector.score(ch, ok, fs[:5, :5], "small"), fs[:5, 5], rtol=1e-5, atol=1e-9)
+        expected = 0.5 * (expected + neighbourhood_vote(fs[:, :5], fs[:, 5], step, at=fin))
+    assert np.allclose(res.grasps[:, 5], expected)
 
 
 def test_without_the_vote_the_score_is_the_probability(detector, tiny):
@@ -97,6 +106,13 @@ def test_without_the_vote_the_score_is_the_probability(detector, tiny):
     voted = detector.predict(a_scene(tiny), "cascade")
     assert np.allclose(np.sort(p[:, 5]), np.sort(detector.last_result.probability))
     assert not np.array_equal(voted[:, 5], p[:, 5])
+    # vote_small=False: the large network's vote alone
+    large_only = LenzDetector(detector.whitening, detector.small, detector.large,
+                              search={**detector.search, "vote_small": False})
+    q = large_only.predict(a_scene(tiny), "cascade")
+    res = large_only.last_result
+    assert np.allclose(q[:, 5], neighbourhood_vote(res.grasps[:, :5], res.probability, lenz_step_px(a_scene(tiny)["depth"].shape)))
+    assert not np.allclose(np.sort(q[:, 5]), np.sort(voted[:, 5]))
 
 
 def test_closed_loop_asks_far_fewer_questions_than_the_grid(detector, tiny):

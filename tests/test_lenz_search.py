@@ -397,3 +397,27 @@ def test_completion_round_scores_the_best_cells_missing_neighbours():
     assert all(tuple(np.round(r, 6)) in scored for r in ring)
     with pytest.raises(ValueError, match="n_complete"):
         closed_loop_search(f, [m], shape, seed=0, n_complete=-1)
+
+
+def test_both_votes_need_the_two_networks_to_agree():
+    """On a grid, both nets like a broad hill on the left and a single spike on the right, the large
+    net the spike most: Lenz's arg-max takes the spike, the votes take the hill (the spike has no
+    good neighbours), and the score is exactly the mean of the two votes."""
+    step = 4.0
+    xs, ys = np.meshgrid(np.arange(0, 80, step), np.arange(0, 40, step))
+    g = np.column_stack([xs.ravel(), ys.ravel(), np.full(xs.size, 10.0), np.full(xs.size, 5.0), np.zeros(xs.size)])
+    hill = np.exp(-np.hypot(g[:, 0] - 20, g[:, 1] - 20) / 8)
+    spike = (g[:, 0] == 60) & (g[:, 1] == 20)
+    small = lambda x: np.where((x[:, 0] == 60) & (x[:, 1] == 20), 0.99, np.exp(-np.hypot(x[:, 0] - 20, x[:, 1] - 20) / 8))  # noqa: E731
+    large = lambda x: np.where((x[:, 0] == 60) & (x[:, 1] == 20), 1.0, 0.9 * np.exp(-np.hypot(x[:, 0] - 20, x[:, 1] - 20) / 8))  # noqa: E731
+    plain = cascade_search(g, small, large, n_rerank=10)
+    assert np.allclose(plain.best[:2], [60, 20])  # Lenz's arg-max takes the spike
+    both = cascade_search(g, small, large, n_rerank=10, vote_step_px=step, both_vote=True)
+    assert np.allclose(both.best[:2], [20, 20])
+    # the score is the mean of the large vote over the finalists and the small vote over everything
+    fin = both.grasps[:, :5]
+    want = 0.5 * (neighbourhood_vote(fin, both.probability, step) + neighbourhood_vote(g, small(g), step, at=fin))
+    assert np.allclose(both.grasps[:, 5], want)
+    # `at` votes for other rectangles over the given ones' neighbourhoods
+    assert np.allclose(neighbourhood_vote(g, hill, step, at=g[spike]), neighbourhood_vote(g, hill, step)[spike])
+    assert neighbourhood_vote(g, hill, step, at=np.zeros((0, 5))).shape == (0,)

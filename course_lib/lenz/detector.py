@@ -30,18 +30,25 @@ sparse autoencoder and fine-tuned on labelled grasps, and by taking the best.
    * ``'exhaustive'``: the large net scores every candidate;
    * ``'closed_loop'`` (Wang): the small net drives a cross-entropy loop on
      the same grid (seeds from the object's shape, then five rounds of
-     sampling from Gaussians fitted to the best), about 600 rectangles an
-     image instead of 12,000, and the large net re-scores its best 100.
+     sampling from Gaussians fitted to the best, then one round that
+     scores the missing grid neighbours of the 40 best cells), about 1,000
+     rectangles an image instead of 13,000, and the large net re-scores
+     its best 100.
 
 6. **Vote** (``search['vote']``, default on): the re-scored finalists are
    ranked by :func:`~course_lib.lenz.search.neighbourhood_vote`, the mean
    of the large net's probabilities over the 27 grid cells around each
    (one step in x, y and angle; cells outside the finalists count 0),
-   instead of by their own probability.  The fine-tuned networks are
-   confident (many finalists score 0.99+), and their arg-max lands on an
-   isolated peak as often as on a good grasp; a rectangle whose neighbours
-   score high as well is robust to a one-step error.  On the validation
-   scenes this raised the cascade's top-1 accuracy from 71 % to 79 %.
+   instead of by their own probability; with ``search['vote_small']``
+   (default on) that vote is averaged with the small net's vote over
+   every rectangle it scored, so the two networks must agree.  The
+   fine-tuned networks are confident (many finalists score 0.99+), and
+   their arg-max lands on an isolated peak as often as on a good grasp; a
+   rectangle whose neighbours score high as well is robust to a one-step
+   error.  On the 80 validation scenes (detector trained on 719 scenes)
+   the cascade's top-1 accuracy was 70.0 % by the large net's arg-max,
+   77.5 % by its vote and 81.2 % by both votes (``python -m benchmarks
+   lenz`` measures the shipped detector on the test scenes).
    ``vote=False`` is Lenz's plain arg-max.
 
 ``predict(sample)`` returns (N, 6) ``[x, y, w, h, theta, score]`` best first
@@ -110,12 +117,13 @@ DEFAULT_SEARCH = {
     "segments": "fallback",  # 'graspable' | 'all' | 'fallback'
     "n_rerank": 100,  # the cascade and the closed loop: large-net re-scores
     "vote": True,  # rank the re-scored finalists by their neighbourhood vote (False: Lenz's arg-max)
+    "vote_small": True,  # ... averaged with the small net's vote over all it scored (cascade, small-driven loop)
     "closed_loop_net": "small",  # the network that drives the closed loop ('small' or 'large')
     "closed_loop_iter": 5,
     "closed_loop_elite_frac": 0.15,
     "closed_loop_samples": 96,  # per segment and round
     "closed_loop_grid_seed": 48,  # coarse-grid seeds per segment
-    "closed_loop_complete": 20,  # best cells whose grid neighbours a last round scores (for the vote)
+    "closed_loop_complete": 40,  # best cells whose grid neighbours a last round scores (for the votes)
     "top_k": 100,  # rows predict returns
 }
 
@@ -333,7 +341,11 @@ class LenzDetector:
             times["candidates"] = 0.0
             if net == "small":  # the second stage, as in the cascade: the large net re-scores the best
                 fin = loop.grasps[: s["n_rerank"]]
-                rows, seg, prob = _search.rerank(fin, large, loop.segment[: s["n_rerank"]], vote)
+                small_vote = None
+                if vote is not None and s["vote_small"] and len(fin):
+                    small_vote = _search.neighbourhood_vote(loop.first_stage[:, :5], loop.first_stage[:, 5], vote,
+                                                            at=fin)
+                rows, seg, prob = _search.rerank(fin, large, loop.segment[: s["n_rerank"]], vote, small_vote)
                 res = _search.SearchResult(rows, seg, {"small": loop.n_evaluations, "large": len(fin)},
                                            "closed_loop", history=loop.history, first_stage=loop.first_stage,
                                            probability=prob)
@@ -353,7 +365,7 @@ class LenzDetector:
             t = time.perf_counter()
             if search == "cascade":
                 res = _search.cascade_search(cands, lambda g: self.score(ch, ok, g, "small"), large, segment=seg,
-                                             n_rerank=s["n_rerank"], vote_step_px=vote)
+                                             n_rerank=s["n_rerank"], vote_step_px=vote, both_vote=s["vote_small"])
                 n_small, n_large = res.evaluations["small"], res.evaluations["large"]
             else:
                 res = _search.exhaustive_search(cands, large, segment=seg, top_k=top_k, vote_step_px=vote,

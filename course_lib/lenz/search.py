@@ -417,7 +417,7 @@ def _candidate_args(candidates, segment):
     return g, seg
 
 
-def neighbourhood_vote(grasps, scores, step_px: float, angle_step_deg: float = 15.0) -> np.ndarray:
+def neighbourhood_vote(grasps, scores, step_px: float, angle_step_deg: float = 15.0, at=None) -> np.ndarray:
     """Each rectangle's score averaged over its grid neighbourhood among the given rectangles.
 
     grasps: (K, 5) rectangles on a sliding-window grid (centres ``step_px``
@@ -430,9 +430,14 @@ def neighbourhood_vote(grasps, scores, step_px: float, angle_step_deg: float = 1
     too wins over an isolated peak: it is the mean score under a one-step
     error in placement or angle.  With probabilities the vote is in [0, 1].
 
+    at: (Q, 5) rectangles to vote for, each over its neighbourhood among
+    ``grasps`` (None: the grasps themselves).  Returns (Q,) or (K,).
+
     >>> g = np.array([[10, 10, 8, 4, 0.0], [15, 10, 8, 4, 0.0], [40, 10, 8, 4, 0.0]])
     >>> (neighbourhood_vote(g, [0.9, 0.9, 1.0], step_px=5) * 27).round(3).tolist()
     [1.8, 1.8, 1.0]
+    >>> (neighbourhood_vote(g, [0.9, 0.9, 1.0], step_px=5, at=g[2:]) * 27).round(3).tolist()
+    [1.0]
     """
     g = as_grasps(grasps, "grasps")[:, :5]
     s = np.asarray(scores, dtype=np.float64).reshape(-1)
@@ -441,19 +446,23 @@ def neighbourhood_vote(grasps, scores, step_px: float, angle_step_deg: float = 1
     step = float(step_px)
     if not (math.isfinite(step) and step > 0):
         raise ValueError(f"step_px: expected a positive number of pixels, got {step_px!r}")
-    if len(g) == 0:
-        return np.zeros(0)
+    q = g if at is None else as_grasps(at, "at")[:, :5]
+    if len(q) == 0 or len(g) == 0:
+        return np.zeros(len(q))
     tol = 1.01
-    near = (np.abs(g[:, None, 0] - g[None, :, 0]) <= tol * step) & (np.abs(g[:, None, 1] - g[None, :, 1]) <= tol * step)
-    dt = np.abs(normalize_angle(g[:, None, 4] - g[None, :, 4]))
+    near = (np.abs(q[:, None, 0] - g[None, :, 0]) <= tol * step) & (np.abs(q[:, None, 1] - g[None, :, 1]) <= tol * step)
+    dt = np.abs(normalize_angle(q[:, None, 4] - g[None, :, 4]))
     near &= dt <= math.radians(tol * float(angle_step_deg))
-    near &= (np.abs(np.log(g[:, None, 2] / g[None, :, 2])) < 0.01) & (np.abs(np.log(g[:, None, 3] / g[None, :, 3])) < 0.01)
+    near &= (np.abs(np.log(q[:, None, 2] / g[None, :, 2])) < 0.01) & (np.abs(np.log(q[:, None, 3] / g[None, :, 3])) < 0.01)
     return (near * s[None, :]).sum(axis=1) / 27.0
 
 
-def _finish(g, p, seg, method, evaluations, vote_step_px, top_k=None, **extra) -> SearchResult:
-    """Rank rectangles by probability, or by their neighbourhood vote when vote_step_px is set."""
+def _finish(g, p, seg, method, evaluations, vote_step_px, top_k=None, small_vote=None, **extra) -> SearchResult:
+    """Rank rectangles by probability, or by their neighbourhood vote when vote_step_px is set
+    (averaged with ``small_vote`` when that is given)."""
     score = p if vote_step_px is None else neighbourhood_vote(g, p, vote_step_px)
+    if vote_step_px is not None and small_vote is not None:
+        score = 0.5 * (score + small_vote)
     order = np.lexsort((-p, -score))  # best score first, ties broken by the probability
     if top_k is not None:
         order = order[:top_k]
@@ -484,13 +493,17 @@ def exhaustive_search(candidates, score_fn: Callable, segment=None, top_k: int |
     return _finish(g, p, seg, "exhaustive", {"score": len(candidates)}, vote_step_px, top_k)
 
 
-def rank(grasps, probability, segment=None, vote_step_px: float | None = None):
+def rank(grasps, probability, segment=None, vote_step_px: float | None = None, small_vote=None):
     """Rank scored rectangles: by probability, or by their :func:`neighbourhood_vote` among themselves.
 
     grasps: (K, 5); probability: (K,); segment: (K,) or None.
+    small_vote: (K,) or None; with ``vote_step_px``, a second vote for each
+    rectangle (the small network's, over every rectangle it scored:
+    :func:`neighbourhood_vote` with ``at=grasps``), and the rank score is
+    the mean of the two votes.
     Returns ``(grasps (K, 6), segment (K,), probability (K,))``, best first
-    (column 5: the vote when ``vote_step_px`` is set, else the probability;
-    ties by the probability).
+    (column 5: the vote, or the mean vote, when ``vote_step_px`` is set,
+    else the probability; ties by the probability).
 
     >>> rows, seg, p = rank([[0, 0, 8, 4, 0.0], [5, 0, 8, 4, 0.0], [50, 0, 8, 4, 0.0]], [0.6, 0.6, 0.9], vote_step_px=5)
     >>> rows[:, 0].tolist(), p.tolist()
@@ -500,22 +513,27 @@ def rank(grasps, probability, segment=None, vote_step_px: float | None = None):
     p = np.asarray(probability, dtype=np.float64).reshape(-1)
     if p.shape != (len(g),):
         raise ValueError(f"probability: expected {len(g)} values, got shape {p.shape}")
-    r = _finish(g, p, seg, "rank", {}, vote_step_px)
+    if small_vote is not None:
+        small_vote = np.asarray(small_vote, dtype=np.float64).reshape(-1)
+        if small_vote.shape != (len(g),):
+            raise ValueError(f"small_vote: expected {len(g)} values, got shape {small_vote.shape}")
+    r = _finish(g, p, seg, "rank", {}, vote_step_px, small_vote=small_vote)
     return r.grasps, r.segment, r.probability
 
 
-def rerank(finalists, score_fn: Callable, segment=None, vote_step_px: float | None = None):
+def rerank(finalists, score_fn: Callable, segment=None, vote_step_px: float | None = None, small_vote=None):
     """The second stage of the cascade: re-score the finalists with the large network and :func:`rank` them.
 
-    finalists: (K, 5); score_fn: ``(K, 5) -> (K,)``, called once.
+    finalists: (K, 5); score_fn: ``(K, 5) -> (K,)``, called once;
+    small_vote: as in :func:`rank`.
     Returns ``(grasps (K, 6), segment (K,), probability (K,))``, best first.
     """
     g, seg = _candidate_args(finalists, segment)
-    return rank(g, _scores(score_fn, g, "score_large"), seg, vote_step_px)
+    return rank(g, _scores(score_fn, g, "score_large"), seg, vote_step_px, small_vote)
 
 
 def cascade_search(candidates, score_small: Callable, score_large: Callable, segment=None,
-                   n_rerank: int = 100, vote_step_px: float | None = None) -> SearchResult:
+                   n_rerank: int = 100, vote_step_px: float | None = None, both_vote: bool = False) -> SearchResult:
     """Lenz's two-network cascade: the small net ranks all, the large net re-ranks its best ``n_rerank``.
 
     candidates: (N, 5).  score_small, score_large: ``(M, 5) -> (M,)``
@@ -523,7 +541,10 @@ def cascade_search(candidates, score_small: Callable, score_large: Callable, seg
     vote_step_px: rank the re-scored finalists by their
     :func:`neighbourhood_vote` on a grid of this step, where cells outside
     the finalists count 0 (None: by the large network's probability,
-    Lenz's arg-max).  Returns the finalists (at most ``n_rerank``), best
+    Lenz's arg-max).  both_vote (with vote_step_px): rank them by the mean
+    of that vote and the small network's vote over every candidate (its
+    neighbourhoods are whole: it scored them all), so both networks must
+    agree.  Returns the finalists (at most ``n_rerank``), best
     first; ``evaluations == {'small': N, 'large': min(N, n_rerank)}``;
     ``first_stage`` holds every candidate with its small-network score.
 
@@ -536,7 +557,10 @@ def cascade_search(candidates, score_small: Callable, score_large: Callable, seg
     n_rerank = _count(n_rerank, "n_rerank")
     s_small = _scores(score_small, g, "score_small")
     top = np.argsort(-s_small, kind="stable")[:n_rerank]
-    rows, seg_out, prob = rerank(g[top], score_large, seg[top], vote_step_px)
+    small_vote = None
+    if both_vote and vote_step_px is not None:
+        small_vote = neighbourhood_vote(g, s_small, vote_step_px, at=g[top])
+    rows, seg_out, prob = rerank(g[top], score_large, seg[top], vote_step_px, small_vote)
     first = np.column_stack([g, s_small]) if len(g) else np.zeros((0, 6))
     return SearchResult(rows, seg_out, {"small": len(g), "large": len(top)}, "cascade", first_stage=first,
                         probability=prob)
