@@ -1,7 +1,7 @@
 """The Lenz-style detector (course_lib.lenz): top-1 accuracy, network evaluations and time per image.
 
 Data: the held-out scenes of data/generated/small (data/tiny if it is
-missing), split object-wise with ``course_lib.lenz.detector.split_scenes``
+missing; ``--quick``: the first 8 of them), split object-wise with ``course_lib.lenz.detector.split_scenes``
 (seed printed; synthetic objects are unique per scene, so the split is in
 effect image-wise).  Only test scenes with at least one positive grasp are
 scored (no detector can be right on the others).  Metric: the rectangle
@@ -13,9 +13,10 @@ Rows:
   search) beside the issue's target of 80 %, Lenz et al. (2015)'s published
   73.9 % on Cornell (a different data set: a reference, not a comparison),
   and the MaskCentreBaseline floor measured here on the same scenes;
-* ablations, each trained here at reduced size on the same training scenes
-  (small 50/50 and large 100/100 networks, fewer scenes and epochs, no
-  hard-negative mining) and scored with the closed-loop search: SSAE
+* ablations, each trained here at reduced size (150 of the training
+  scenes, small 50/50 and large 100/100 networks, 3 pre-training epochs
+  per layer, 8 of fine-tuning, seed printed) and scored with the
+  closed-loop search on the same test scenes: SSAE
   pre-training against random initialisation (fine-tuned only), the
   structured multimodal penalty against none, and the whitening's mask
   scaling against none;
@@ -76,8 +77,8 @@ def run(quick: bool = False, seed: int = SEED) -> list[Row]:
     parts = split_scenes(samples, seed=seed)
     test_all = [samples[i] for i in parts["test"]]
     test = [s for s in test_all if len(s["grasps"])]
-    n_test = 8 if quick else 100
-    test = test[:n_test]
+    if quick:
+        test = test[:8]
     rng = np.random.default_rng(seed)
     n_train = 12 if quick else 150
     train_pos = np.sort(rng.choice(parts["train"], min(n_train, len(parts["train"])), replace=False))

@@ -196,9 +196,9 @@ def build_parser() -> argparse.ArgumentParser:
                           description=(
         "Train the Lenz-style detector (course_lib.lenz): split the synthetic set object-wise (seeded), "
         "pre-train two stacked sparse autoencoders (small 50/50, large 200/200) on unlabelled patches around the "
-        "objects, fine-tune them on positive and negative grasp rectangles, mine hard negatives, report the "
+        "objects, fine-tune them on positive and negative grasp rectangles (optionally mining hard negatives), report the "
         "held-out top-1 accuracy on every test scene with a positive grasp, and write the checkpoint.  With the "
-        "defaults on the small set this takes about 7 minutes on 2 CPU cores (2 of them the held-out report); "
+        "defaults on the small set this takes about 5 minutes on 2 CPU cores (2 of them the held-out report); "
         "--scenes, --epochs, --small-sizes, --large-sizes and --test-scenes make it quicker."))
     q.add_argument("--data", default="small", help="dataset name (tiny, small, full) or folder")
     q.add_argument("--out", default="data/checkpoints/lenz.pt", help="checkpoint to write")
@@ -206,7 +206,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--seed", type=int, default=0, help="seed of the split, the patches and the networks")
     q.add_argument("--ratio", type=float, default=0.8, help="train share of the objects (object-wise split)")
     q.add_argument("--val-fraction", type=float, default=0.1, help="share of the train side held out for validation")
-    q.add_argument("--scenes", type=int, default=400, help="train on this many of the training scenes (drawn with the seed)")
+    q.add_argument("--scenes", type=int, default=None, help="train on this many of the training scenes, drawn with the seed (default: all)")
     q.add_argument("--val-scenes", type=int, default=40, help="validation scenes scored at the end of training")
     q.add_argument("--test-scenes", type=int, default=None, help="held-out scenes to report on (default: all)")
     q.add_argument("--kind", choices=["lenz", "wang"], default="lenz", help="channels: Lenz's 7 or Wang's 9")
@@ -214,8 +214,8 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--small-sizes", type=_int_list, default=(50, 50), help="hidden units of the small network")
     q.add_argument("--large-sizes", type=_int_list, default=(200, 200), help="hidden units of the large network")
     q.add_argument("--pretrain-epochs", type=int, default=5, help="SSAE pre-training epochs per layer")
-    q.add_argument("--epochs", type=int, default=15, help="fine-tuning epochs")
-    q.add_argument("--hard-negatives", type=int, default=1, help="rounds of hard-negative mining (0: none)")
+    q.add_argument("--epochs", type=int, default=8, help="fine-tuning epochs (15 overfit on the validation scenes)")
+    q.add_argument("--hard-negatives", type=int, default=0, help="rounds of hard-negative mining (0: none; 2 did not help on the validation scenes)")
     q.add_argument("--hard-negative-scenes", type=int, default=100, help="training scenes mined per round")
     q.add_argument("--random-negatives", type=int, default=48, help="random rectangles on the objects per scene")
     q.add_argument("--unlabelled", type=int, default=16, help="extra unlabelled rectangles per scene for pre-training")

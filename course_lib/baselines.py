@@ -94,23 +94,18 @@ class MaskCentreBaseline:
 
     def save(self, path, overwrite: bool = False) -> Path:
         """Write the parameters as a checkpoint that :meth:`from_checkpoint` reads (needs torch)."""
-        import torch
+        from course_lib.train import write_state
 
-        path = Path(path)
-        if path.exists() and not overwrite:
-            raise FileExistsError(f"{path}: exists; pass overwrite=True to replace it")
-        torch.save({"kind": "MaskCentreBaseline", "w": self.w, "h": self.h, "theta": self.theta}, path)
-        return path
+        return write_state(path, {"kind": "MaskCentreBaseline", "w": self.w, "h": self.h, "theta": self.theta},
+                           overwrite=overwrite)
 
     @classmethod
     def from_checkpoint(cls, path) -> "MaskCentreBaseline":
         """Load a checkpoint written by :meth:`save` (``torch.load(weights_only=True)``)."""
-        import torch
+        from course_lib.train import read_state
 
         path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"{path}: no such checkpoint")
-        state = torch.load(path, weights_only=True)
+        state = read_state(path)
         if not isinstance(state, dict) or state.get("kind") != "MaskCentreBaseline":
             raise ValueError(f"{path}: not a MaskCentreBaseline checkpoint")
         return cls(state["w"], state["h"], state["theta"])

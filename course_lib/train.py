@@ -46,7 +46,7 @@ from typing import Any, Callable, Iterable
 import numpy as np
 import torch
 
-__all__ = ["History", "fit", "load_checkpoint", "CHECKPOINT_FORMAT"]
+__all__ = ["History", "fit", "load_checkpoint", "CHECKPOINT_FORMAT", "read_state", "write_state"]
 
 CHECKPOINT_FORMAT = "course_lib.train/1"
 
@@ -206,6 +206,37 @@ def _make_optimizer(optimizer, params, lr: float, optimizer_kwargs: dict | None)
     raise ValueError(f"optimizer: expected one of {_OPTIMIZERS}, an Optimizer or a callable params -> Optimizer, got {optimizer!r}")
 
 
+def read_state(path, hint: str = "") -> Any:
+    """Read a checkpoint file with ``torch.load(weights_only=True)`` on the CPU.
+
+    Every course checkpoint (the training loop's, the detectors') is read
+    here.  FileNotFoundError (with ``hint`` appended, e.g. how to make one)
+    or ValueError naming the path when it is missing or unreadable.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such checkpoint{hint}")
+    try:
+        return torch.load(path, weights_only=True, map_location="cpu")
+    except Exception as err:  # unpickling errors come in many types
+        raise ValueError(f"{path}: not a readable checkpoint ({type(err).__name__}: {err})") from err
+
+
+def write_state(path, state: dict, overwrite: bool = False) -> Path:
+    """Write a checkpoint dict atomically (a temporary file, then a rename), making the folder.
+
+    FileExistsError if ``path`` exists and not ``overwrite``.  Returns the path.
+    """
+    path = Path(path)
+    if path.exists() and not overwrite:
+        raise FileExistsError(f"{path}: exists; pass overwrite=True (--overwrite) to replace it")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(state, tmp)
+    os.replace(tmp, path)  # atomic: a crash mid-write never leaves half a checkpoint
+    return path
+
+
 def load_checkpoint(path) -> dict:
     """Read a checkpoint written by :func:`fit` (``torch.load(weights_only=True)``).
 
@@ -216,22 +247,14 @@ def load_checkpoint(path) -> dict:
     naming the path.
     """
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such checkpoint")
-    try:
-        state = torch.load(path, weights_only=True, map_location="cpu")
-    except Exception as err:  # unpickling errors come in many types
-        raise ValueError(f"{path}: not a readable checkpoint ({type(err).__name__}: {err})") from err
+    state = read_state(path)
     if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
         raise ValueError(f"{path}: not a course_lib.train checkpoint (format {CHECKPOINT_FORMAT!r} expected)")
     return state
 
 
 def _save_checkpoint(path: Path, state: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(state, tmp)
-    os.replace(tmp, path)  # atomic: a crash mid-write never leaves half a checkpoint
+    write_state(path, state, overwrite=True)  # fit itself refuses a foreign file before it starts
 
 
 # --------------------------------------------------------------------------

@@ -29,13 +29,7 @@ TINY_TRAIN = dict(size=12, small_sizes=(8, 8), large_sizes=(8, 8), pretrain_epoc
                   hard_negative_epochs=1, progress=False)
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_torch_thread():
-    """Tiny matrices run far faster on one thread when pytest -n 2 shares the cores."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")

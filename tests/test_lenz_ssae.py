@@ -31,13 +31,7 @@ from course_lib.lenz.ssae import (
 FEW = settings(max_examples=15, deadline=None)
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_torch_thread():
-    """Tiny matrices run far faster on one thread when pytest -n 2 shares the cores."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def planted(n=600, size=4, channels=(0, 0, 1, 1, 2, 2), per_modality=4, seed=0):

@@ -31,12 +31,7 @@ from course_lib.lenz.whitening import feature_groups, fit_whitening, whiten
 FEW = settings(max_examples=20, deadline=None)
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_torch_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def _png(data: bytes) -> np.ndarray:

@@ -7,13 +7,7 @@ import torch
 from course_lib.train import CHECKPOINT_FORMAT, History, fit, load_checkpoint
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_torch_thread():
-    """Tiny matrices run far faster on one thread when pytest -n 2 shares the cores."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def make_model(seed=0):
@@ -211,3 +205,23 @@ def test_bad_arguments():
         fit(make_model(), mse, data, 1, metric_fn=lambda m, v: 0.0, progress=False)
     with pytest.raises(ValueError, match="loss_fn: must return a scalar"):
         fit(make_model(), lambda m, b: m(b[0]), data, 1, progress=False)
+
+
+def test_state_files_refuse_to_overwrite_and_name_the_path(tmp_path):
+    from course_lib.train import read_state, write_state
+
+    path = tmp_path / "sub" / "state.pt"
+    assert write_state(path, {"a": torch.ones(2)}) == path  # makes the folder
+    assert torch.equal(read_state(path)["a"], torch.ones(2))
+    with pytest.raises(FileExistsError, match="overwrite"):
+        write_state(path, {"a": torch.zeros(2)})
+    assert torch.equal(read_state(path)["a"], torch.ones(2))
+    write_state(path, {"a": torch.zeros(2)}, overwrite=True)
+    assert torch.equal(read_state(path)["a"], torch.zeros(2))
+    assert not list(path.parent.glob("*.tmp"))
+    with pytest.raises(FileNotFoundError, match="none.pt: no such checkpoint, try this"):
+        read_state(tmp_path / "none.pt", ", try this")
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match="bad.pt: not a readable checkpoint"):
+        read_state(bad)

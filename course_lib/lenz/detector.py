@@ -45,10 +45,10 @@ sparse autoencoder and fine-tuned on labelled grasps, and by taking the best.
    fine-tuned networks are confident (many finalists score 0.99+), and
    their arg-max lands on an isolated peak as often as on a good grasp; a
    rectangle whose neighbours score high as well is robust to a one-step
-   error.  On the 80 validation scenes (detector trained on 719 scenes)
-   the cascade's top-1 accuracy was 70.0 % by the large net's arg-max,
-   77.5 % by its vote and 81.2 % by both votes (``python -m benchmarks
-   lenz`` measures the shipped detector on the test scenes).
+   error.  On the 80 validation scenes the shipped detector's cascade
+   top-1 accuracy is 76.2 % by the large net's arg-max, 82.5 % by its
+   vote and 85.0 % by both votes (``python -m benchmarks lenz`` measures
+   it on the test scenes).
    ``vote=False`` is Lenz's plain arg-max.
 
 ``predict(sample)`` returns (N, 6) ``[x, y, w, h, theta, score]`` best first
@@ -411,25 +411,16 @@ class LenzDetector:
 
     def save(self, path, overwrite: bool = False) -> Path:
         """Write the checkpoint to ``path`` (FileExistsError if it exists and not ``overwrite``)."""
-        path = Path(path)
-        if path.exists() and not overwrite:
-            raise FileExistsError(f"{path}: exists; pass overwrite=True (--overwrite) to replace it")
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp")
-        torch.save(self.state(), tmp)
-        tmp.replace(path)
-        return path
+        from course_lib.train import write_state
+
+        return write_state(path, self.state(), overwrite=overwrite)
 
     @classmethod
     def from_checkpoint(cls, path) -> "LenzDetector":
         """Load a checkpoint written by :meth:`save` (with ``torch.load(weights_only=True)``)."""
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"{path}: no such checkpoint (train one with `python -m course_lib train lenz`)")
-        try:
-            state = torch.load(path, weights_only=True, map_location="cpu")
-        except Exception as err:  # unpickling errors come in many types
-            raise ValueError(f"{path}: not a readable checkpoint ({type(err).__name__}: {err})") from err
+        from course_lib.train import read_state
+
+        state = read_state(path, " (train one with `python -m course_lib train lenz`)")
         return cls.from_state(state, where=str(path))
 
 
@@ -683,8 +674,8 @@ def train_lenz(
     n_unlabelled: int = 16,
     max_pretrain_patches: int = 20_000,
     pretrain_epochs: int = 6,
-    finetune_epochs: int = 15,
-    hard_negative_rounds: int = 1,
+    finetune_epochs: int = 8,
+    hard_negative_rounds: int = 0,
     hard_negative_scenes: int = 100,
     hard_negative_epochs: int = 6,
     batch_size: int = 256,
@@ -721,10 +712,14 @@ def train_lenz(
     Then each network is fine-tuned (``ssae.fine_tune``: logistic output,
     the weight penalties kept, ``finetune_epochs`` of Adam in minibatches of
     ``batch_size``, through ``course_lib.train.fit``).
-    hard_negative_rounds: rounds of hard-negative mining: the detector is
-    run on ``hard_negative_scenes`` training scenes, the rectangles it ranks
-    high that match no ground truth are added as negatives, and both
-    networks are fine-tuned ``hard_negative_epochs`` more.
+    hard_negative_rounds: rounds of hard-negative mining (default none): the
+    detector is run on ``hard_negative_scenes`` training scenes, the
+    rectangles it ranks high that match no ground truth are added as
+    negatives, and both networks are fine-tuned ``hard_negative_epochs``
+    more.  On the small synthetic set's validation scenes (719 training
+    scenes, seed 0) the cascade's top-1 accuracy was 85.0 % with 8
+    fine-tuning epochs and no mining, 80.0 % with 15 epochs and 80.0 % with
+    15 epochs and two rounds of mining: longer fine-tuning overfits.
 
     The sliding-window size grid is fitted to the training positives
     (``grasp_size_grid``) unless ``search`` sets ``widths_px``/``heights_px``.
