@@ -314,6 +314,27 @@ def draw_masks(rgb, masks, alpha: float = 0.4, colors=None, labels=True) -> np.n
 # ----------------------------------------------------------------------------- depth
 
 
+def _map_arg(values, name: str, what: str, cmap: str) -> np.ndarray:
+    """An (H, W) float64 map and a known colour map, or ValueError naming the argument."""
+    v = np.asarray(values, dtype=np.float64)
+    if v.ndim != 2:
+        raise ValueError(f"{name}: expected an (H, W) {what}, got shape {np.shape(values)}")
+    if cmap != "gray" and cmap not in _CMAPS:
+        raise ValueError(f"cmap: expected one of {sorted(_CMAPS) + ['gray']}, got {cmap!r}")
+    return v
+
+
+def _colour_map(scaled: np.ndarray, valid: np.ndarray, cmap: str) -> np.ndarray:
+    """(H, W) values in [0, 1] as (H, W, 3) uint8 RGB through ``cmap``; black where not ``valid``."""
+    level = np.round(scaled * 255).astype(np.uint8)
+    if cmap == "gray":
+        out = np.repeat(level[:, :, None], 3, axis=2)
+    else:
+        out = cv2.cvtColor(cv2.applyColorMap(level, _CMAPS[cmap]), cv2.COLOR_BGR2RGB)
+    out[~valid] = 0
+    return out
+
+
 def depth_to_rgb(depth, vmin=None, vmax=None, cmap: str = "viridis") -> np.ndarray:
     """Colour a depth map; missing readings (0.0, or NaN) are black.
 
@@ -329,11 +350,7 @@ def depth_to_rgb(depth, vmin=None, vmax=None, cmap: str = "viridis") -> np.ndarr
     >>> out[..., 0].tolist()
     [[0, 0], [128, 255]]
     """
-    d = np.asarray(depth, dtype=np.float64)
-    if d.ndim != 2:
-        raise ValueError(f"depth: expected an (H, W) depth map, got shape {np.shape(depth)}")
-    if cmap != "gray" and cmap not in _CMAPS:
-        raise ValueError(f"cmap: expected one of {sorted(_CMAPS) + ['gray']}, got {cmap!r}")
+    d = _map_arg(depth, "depth", "depth map", cmap)
     valid = np.isfinite(d) & (d != 0.0)
     if not valid.any():
         return np.zeros(d.shape + (3,), dtype=np.uint8)
@@ -344,13 +361,7 @@ def depth_to_rgb(depth, vmin=None, vmax=None, cmap: str = "viridis") -> np.ndarr
     span = hi - lo if hi > lo else 1.0
     scaled = np.zeros(d.shape, dtype=np.float64)
     scaled[valid] = np.clip((d[valid] - lo) / span, 0.0, 1.0)
-    level = np.round(scaled * 255).astype(np.uint8)
-    if cmap == "gray":
-        out = np.repeat(level[:, :, None], 3, axis=2)
-    else:
-        out = cv2.cvtColor(cv2.applyColorMap(level, _CMAPS[cmap]), cv2.COLOR_BGR2RGB)
-    out[~valid] = 0
-    return out
+    return _colour_map(scaled, valid, cmap)
 
 
 # ----------------------------------------------------------------------------- output
@@ -797,11 +808,7 @@ def draw_height_map(height_m, vmax_m=None, cmap: str = "turbo") -> np.ndarray:
     >>> out[..., 0].tolist()
     [[0, 128], [255, 0]]
     """
-    h = np.asarray(height_m, dtype=np.float64)
-    if h.ndim != 2:
-        raise ValueError(f"height_m: expected an (H, W) height map, got shape {np.shape(height_m)}")
-    if cmap != "gray" and cmap not in _CMAPS:
-        raise ValueError(f"cmap: expected one of {sorted(_CMAPS) + ['gray']}, got {cmap!r}")
+    h = _map_arg(height_m, "height_m", "height map", cmap)
     valid = np.isfinite(h)
     if vmax_m is None:
         top = float(h[valid].max()) if valid.any() else 0.0
@@ -811,13 +818,7 @@ def draw_height_map(height_m, vmax_m=None, cmap: str = "turbo") -> np.ndarray:
         raise ValueError(f"vmax_m: expected a positive height in metres, got {vmax_m!r}")
     scaled = np.zeros(h.shape)
     scaled[valid] = np.clip(h[valid] / vmax_m, 0.0, 1.0)
-    level = np.round(scaled * 255).astype(np.uint8)
-    if cmap == "gray":
-        out = np.repeat(level[:, :, None], 3, axis=2)
-    else:
-        out = cv2.cvtColor(cv2.applyColorMap(level, _CMAPS[cmap]), cv2.COLOR_BGR2RGB)
-    out[~valid] = 0
-    return out
+    return _colour_map(scaled, valid, cmap)
 
 
 def normals_to_rgb(normals) -> np.ndarray:

@@ -449,12 +449,21 @@ def neighbourhood_vote(grasps, scores, step_px: float, angle_step_deg: float = 1
     q = g if at is None else as_grasps(at, "at")[:, :5]
     if len(q) == 0 or len(g) == 0:
         return np.zeros(len(q))
-    tol = 1.01
-    near = (np.abs(q[:, None, 0] - g[None, :, 0]) <= tol * step) & (np.abs(q[:, None, 1] - g[None, :, 1]) <= tol * step)
-    dt = np.abs(normalize_angle(q[:, None, 4] - g[None, :, 4]))
-    near &= dt <= math.radians(tol * float(angle_step_deg))
-    near &= (np.abs(np.log(q[:, None, 2] / g[None, :, 2])) < 0.01) & (np.abs(np.log(q[:, None, 3] / g[None, :, 3])) < 0.01)
-    return (near * s[None, :]).sum(axis=1) / 27.0
+    reach, turn = 1.01 * step, math.radians(1.01 * float(angle_step_deg))
+    # sorted by x, each rectangle's neighbours lie in one slice (a few % of them): no Q x K matrices
+    order = np.argsort(g[:, 0], kind="stable")
+    gx, gy, gt, s = g[order, 0], g[order, 1], g[order, 4], s[order]
+    lw, lh = np.log(g[order, 2]), np.log(g[order, 3])
+    first = np.searchsorted(gx, q[:, 0] - reach, side="left")
+    last = np.searchsorted(gx, q[:, 0] + reach, side="right")
+    qw, qh = np.log(q[:, 2]), np.log(q[:, 3])
+    out = np.zeros(len(q))
+    for i in range(len(q)):
+        j = slice(first[i], last[i])
+        near = ((np.abs(gy[j] - q[i, 1]) <= reach) & (np.abs(normalize_angle(gt[j] - q[i, 4])) <= turn)
+                & (np.abs(lw[j] - qw[i]) < 0.01) & (np.abs(lh[j] - qh[i]) < 0.01))
+        out[i] = s[j][near].sum()
+    return out / 27.0
 
 
 def _finish(g, p, seg, method, evaluations, vote_step_px, top_k=None, small_vote=None, **extra) -> SearchResult:
