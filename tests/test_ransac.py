@@ -1,5 +1,8 @@
 """Tests for course_lib.segmentation.ransac: fit_plane_ransac (numpy and Open3D) and ransac_iterations."""
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -149,6 +152,29 @@ def test_same_seed_same_result(backend):
     p2, m2 = fit_plane_ransac(pts, seed=7, backend=backend)
     np.testing.assert_array_equal(p1, p2)
     np.testing.assert_array_equal(m1, m2)
+
+
+def test_open3d_seed_holds_with_many_threads_and_keeps_the_callers_limit():
+    """Open3D's workers share one generator, so with several threads one seed gave different
+    planes on a busy machine; the backend runs segment_plane on one thread and puts the caller's
+    thread limit back afterwards."""
+    o3d = pytest.importorskip("open3d")
+    rng = np.random.default_rng(3)
+    pts, _ = _cloud([0.1, 0.05, -1.0], 0.6, 3000, 3000, 0.003, rng)
+    busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
+    before = o3d.utility.get_max_threads()
+    o3d.utility.set_max_threads(8)  # as many workers as Open3D allows here: the draws interleave
+    limit = o3d.utility.get_max_threads()  # Open3D caps the limit at the cores it sees
+    try:
+        planes = [fit_plane_ransac(pts, seed=7, backend="open3d")[0] for _ in range(20)]
+        assert o3d.utility.get_max_threads() == limit
+    finally:
+        o3d.utility.set_max_threads(before)
+        for proc in busy:  # two busy processes make the workers' turns uneven, as under CI's load
+            proc.kill()
+            proc.wait()
+    for p in planes[1:]:
+        np.testing.assert_array_equal(planes[0], p)
 
 
 def test_seed_changes_the_samples_not_the_answer():

@@ -178,8 +178,17 @@ def _open3d_ransac(pts, threshold_m, iterations, probability, seed):
         raise ValueError(f"seed: backend='open3d' needs a non-negative integer seed, got {seed!r}")
     o3d.utility.random.seed(int(seed))  # without it segment_plane differs from run to run
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
-    plane, idx = cloud.segment_plane(distance_threshold=float(threshold_m), ransac_n=3,
-                                     num_iterations=int(iterations), probability=float(probability))
+    # segment_plane draws its samples from one generator shared by TBB worker threads, so with
+    # more than one thread the draws each hypothesis gets depend on scheduling and a busy machine
+    # returns a different plane for the same seed; one thread makes the seed reproducible.  TBB
+    # ignores OMP_NUM_THREADS, so the limit is set here and the caller's limit put back after.
+    threads = o3d.utility.get_max_threads()
+    o3d.utility.set_max_threads(1)
+    try:
+        plane, idx = cloud.segment_plane(distance_threshold=float(threshold_m), ransac_n=3,
+                                         num_iterations=int(iterations), probability=float(probability))
+    finally:
+        o3d.utility.set_max_threads(threads)
     plane = np.asarray(plane, dtype=np.float64).reshape(4)
     norm = np.linalg.norm(plane[:3])
     if len(idx) < 3 or not np.isfinite(norm) or norm == 0:
@@ -204,7 +213,8 @@ def fit_plane_ransac(points, threshold_m: float = 0.01, iterations: int = 1000, 
     for the best inlier ratio seen.  seed: int or ``numpy.random.Generator``
     (the numpy backend draws samples, and the scoring subsample, from
     ``np.random.default_rng(seed)``; Open3D is seeded with
-    ``o3d.utility.random.seed(seed)``).  backend: 'numpy' (see the module
+    ``o3d.utility.random.seed(seed)`` and run on one thread, since its
+    worker threads share one generator).  backend: 'numpy' (see the module
     docstring) or 'open3d' (``PointCloud.segment_plane`` with ``ransac_n=3``
     and the same threshold, iteration cap and probability; Open3D refits
     its plane by least squares too, and the inliers returned are the points
