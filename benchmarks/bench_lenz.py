@@ -23,8 +23,10 @@ Rows:
 * the three searches of the shipped detector on the same scenes:
   evaluations per image and accuracy of the closed loop against the
   exhaustive sliding window (targets: >= 8x fewer evaluations, accuracy at
-  least equal), the cascade against the exhaustive window, and seconds per
-  image (one thread, like every other row, beside Lenz's 13.5 s in MATLAB);
+  least equal; the closed loop draws its samples, so its accuracy is also
+  given as the mean over loop seeds 0-3, 0-1 with ``--quick``), the
+  cascade against the exhaustive window, and seconds per image (one
+  thread, like every other row, beside Lenz's 13.5 s in MATLAB);
 * the cascade's full-image time with torch and cv2 set to 2 threads for
   that row only (the harness pins 1), beside the 2 s target.
 """
@@ -68,7 +70,7 @@ def _accuracy(det, samples, search: str) -> dict:
 
 def run(quick: bool = False, seed: int = SEED) -> list[Row]:
     from course_lib.baselines import MaskCentreBaseline
-    from course_lib.lenz.detector import DEFAULT_CHECKPOINT, LenzDetector, split_scenes, train_lenz
+    from course_lib.lenz.detector import DEFAULT_CHECKPOINT, LenzDetector, evaluate_detector, split_scenes, train_lenz
     from course_lib.metrics import evaluate
 
     _threads(1)
@@ -114,6 +116,13 @@ def run(quick: bool = False, seed: int = SEED) -> list[Row]:
                     f"closed loop: {cl['n_small_per_image']:.0f} small + {cl['n_large_per_image']:.0f} large"))
     rows.append(Row("closed loop: top-1 accuracy", 100 * cl["accuracy"], "%", "exhaustive window",
                     100 * ex["accuracy"], True, 1.0, "Wang 2016 report about 8x faster and +1.3 %"))
+    # the loop draws its samples: the same test scenes under other loop seeds show its spread
+    loop_seeds = (0, 1) if quick else (0, 1, 2, 3)
+    spread = [100 * cl["accuracy"]] + [100 * evaluate_detector(det, test, "closed_loop", seed=k)["accuracy"]
+                                       for k in loop_seeds[1:]]
+    rows.append(Row(f"closed loop: top-1, mean of seeds {loop_seeds[0]}-{loop_seeds[-1]}",
+                    float(np.mean(spread)), "%", "exhaustive window", 100 * ex["accuracy"], True, 1.0,
+                    "per seed: " + ", ".join(f"{a:.1f}" for a in spread) + " %"))
     rows.append(Row("cascade: top-1 accuracy", 100 * ca["accuracy"], "%", "exhaustive window", 100 * ex["accuracy"],
                     True, None, f"cascade: {ca['n_small_per_image']:.0f} small + {ca['n_large_per_image']:.0f} "
                     "large evaluations/image"))

@@ -15,6 +15,7 @@ from course_lib.datasets import load
 from course_lib.lenz.detector import (
     DEFAULT_CHECKPOINT,
     LenzDetector,
+    evaluate_detector,
     split_scenes,
     synthetic_object_ids,
     train_lenz,
@@ -121,6 +122,18 @@ def test_closed_loop_asks_far_fewer_questions_than_the_grid(detector, tiny):
     # with the vote on, one last round scores the best cells' grid neighbours
     assert detector.search["vote"] and history[-1].get("completion")
     assert sum(len(h["scores"]) for h in history) == detector.last_stats["n_small"]
+
+
+def test_evaluate_detector_passes_the_loop_seed(detector, tiny):
+    """evaluate_detector's seed reaches the closed loop: one seed repeats its evaluations, another
+    draws other rectangles (so other counts on some image); the grid searches ignore it."""
+    scenes = tiny[8:12]
+    a = evaluate_detector(detector, scenes, "closed_loop", seed=0)
+    assert evaluate_detector(detector, scenes, "closed_loop", seed=0)["evaluations"] == a["evaluations"]
+    others = [evaluate_detector(detector, scenes, "closed_loop", seed=k)["evaluations"] for k in (1, 2)]
+    assert any(o != a["evaluations"] for o in others)
+    ex = [evaluate_detector(detector, scenes[:1], "exhaustive", seed=k)["accuracy"] for k in (0, 5)]
+    assert ex[0] == ex[1]
 
 
 def test_predict_without_objects_is_empty(detector, tiny):

@@ -848,9 +848,11 @@ def train_lenz(
 
 
 def evaluate_detector(detector: LenzDetector, samples, search: str = "cascade", top_k: int = 1,
-                      progress: bool = False, **metric_kwargs) -> dict:
+                      progress: bool = False, seed: int = 0, **metric_kwargs) -> dict:
     """Top-k accuracy of a detector on samples, with what the searches cost.
 
+    seed: the closed loop's sampling seed, the same for every image (the
+    cascade and the exhaustive search draw nothing).
     Returns ``course_lib.metrics.evaluate``'s dict plus ``'seconds'`` (per
     image, a list), ``'seconds_per_image'`` (the mean), ``'evaluations'``
     (per image: n_evaluations), ``'evaluations_per_image'``,
@@ -861,7 +863,7 @@ def evaluate_detector(detector: LenzDetector, samples, search: str = "cascade", 
     preds, secs, evals, small, large = [], [], [], [], []
     for s in _progress(samples, progress, f"evaluate ({search})", total=len(samples)):
         t = time.perf_counter()
-        preds.append(detector.predict(s, search))
+        preds.append(detector.predict(s, search, seed=seed))
         secs.append(time.perf_counter() - t)
         st = detector.last_stats
         evals.append(st["n_evaluations"])
