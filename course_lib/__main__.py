@@ -98,7 +98,7 @@ def _cmd_train_lenz(args: argparse.Namespace) -> int:
         pretrain=not args.no_pretrain, structured=not args.no_structured, mask_scaling=not args.no_mask_scaling,
         n_random=args.random_negatives, n_unlabelled=args.unlabelled, max_pretrain_patches=args.pretrain_patches,
         pretrain_epochs=args.pretrain_epochs, finetune_epochs=args.epochs, hard_negative_rounds=args.hard_negatives,
-        hard_negative_scenes=args.hard_negative_scenes, seed=args.seed, progress=not args.no_progress,
+        hard_negative_scenes=args.hard_negative_scenes, label_smoothing=args.label_smoothing, seed=args.seed, progress=not args.no_progress,
         log=log or (lambda msg: None))
     # held-out report: test scenes with at least one positive grasp (none can be right on the others)
     test = subset(test_pos)
@@ -215,6 +215,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--large-sizes", type=_int_list, default=(200, 200), help="hidden units of the large network")
     q.add_argument("--pretrain-epochs", type=int, default=5, help="SSAE pre-training epochs per layer")
     q.add_argument("--epochs", type=int, default=8, help="fine-tuning epochs (15 overfit on the validation scenes)")
+    q.add_argument("--label-smoothing", type=float, default=0.0, help="fine-tune towards y * (1 - e) + e / 2 instead of the 0/1 labels (default 0: off; 0.1-0.3 moved the validation scenes by 1-2 of 80, within the run-to-run spread)")
     q.add_argument("--hard-negatives", type=int, default=0, help="rounds of hard-negative mining (0: none; 2 did not help on the validation scenes)")
     q.add_argument("--hard-negative-scenes", type=int, default=100, help="training scenes mined per round")
     q.add_argument("--random-negatives", type=int, default=48, help="random rectangles on the objects per scene")

@@ -57,7 +57,8 @@ def test_train_lenz_has_help():
     res = subprocess.run([sys.executable, "-m", "course_lib", "train", "lenz", "--help"], capture_output=True, text=True)
     assert res.returncode == 0
     assert "usage: python -m course_lib train lenz" in res.stdout
-    for flag in ("--overwrite", "--seed", "--scenes", "--epochs", "--small-sizes", "--large-sizes", "--no-pretrain"):
+    for flag in ("--overwrite", "--seed", "--scenes", "--epochs", "--small-sizes", "--large-sizes", "--no-pretrain",
+                 "--label-smoothing"):
         assert flag in res.stdout
 
 
@@ -69,7 +70,7 @@ TINY_LENZ = ["--data", "tiny", "--scenes", "4", "--val-scenes", "2", "--test-sce
 
 def test_train_lenz_writes_a_checkpoint_that_evaluate_reads(tmp_path, capsys):
     out = tmp_path / "lenz.pt"
-    assert main(["train", "lenz", "--out", str(out), "--seed", "3"] + TINY_LENZ) == 0
+    assert main(["train", "lenz", "--out", str(out), "--seed", "3", "--label-smoothing", "0.1"] + TINY_LENZ) == 0
     printed = capsys.readouterr().out
     assert "seed 3" in printed and "object-wise split" in printed
     assert "held-out top-1 accuracy (cascade" in printed and "wrote" in printed
@@ -78,6 +79,7 @@ def test_train_lenz_writes_a_checkpoint_that_evaluate_reads(tmp_path, capsys):
 
     det = LenzDetector.from_checkpoint(out)
     assert det.size == 12 and det.info["n_train_scenes"] == 4 and det.info["seed"] == 3
+    assert det.info["label_smoothing"] == 0.1
     # a second run refuses to replace it
     stamp = out.stat().st_mtime_ns
     assert main(["train", "lenz", "--out", str(out)] + TINY_LENZ) == 2

@@ -314,6 +314,25 @@ def test_fine_tune_separates_a_planted_linear_problem():
     assert not torch.equal(scorer.layers[0].weight, stack[0].weight)
 
 
+def test_label_smoothing_keeps_the_outputs_off_0_and_1():
+    """With targets y * (1 - e) + e / 2 the loss is lowest at p = e / 2 and 1 - e / 2: on a separable
+    problem the plain labels drive the outputs further out than smoothed ones, which stay inside
+    about [0.05, 0.95] for e = 0.2; both still separate the classes."""
+    x, groups = planted(n=400)
+    y = (x[:, 0] > 0).astype(np.int64)
+    stack = pretrain_stack(x, None, groups, sizes=(8,), epochs=2, progress=False)
+    plain, smooth = GraspScorer(stack), GraspScorer(stack)
+    fine_tune(plain, x, y, epochs=60, lr=1e-2, seed=1, progress=False)
+    fine_tune(smooth, x, y, epochs=60, lr=1e-2, seed=1, label_smoothing=0.2, progress=False)
+    p, q = plain.score(x), smooth.score(x)
+    assert ((q > 0.5) == y).mean() > 0.9 and ((p > 0.5) == y).mean() > 0.9
+    assert q.max() < 0.97 and q.min() > 0.03
+    assert p.max() > q.max() and p.min() < q.min()
+    for bad in (-0.1, 1.0, float("nan")):
+        with pytest.raises(ValueError, match="label_smoothing"):
+            fine_tune(GraspScorer(stack), x, y, epochs=1, label_smoothing=bad, progress=False)
+
+
 def test_fine_tune_is_deterministic():
     x, groups = planted(n=100)
     y = (x[:, 0] > 0).astype(np.float32)

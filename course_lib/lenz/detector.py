@@ -679,6 +679,7 @@ def train_lenz(
     hard_negative_scenes: int = 100,
     hard_negative_epochs: int = 6,
     batch_size: int = 256,
+    label_smoothing: float = 0.0,
     search: dict | None = None,
     seed: int = 0,
     progress: bool = True,
@@ -711,7 +712,11 @@ def train_lenz(
     ``max_pretrain_patches`` of all these patches with the labels ignored.
     Then each network is fine-tuned (``ssae.fine_tune``: logistic output,
     the weight penalties kept, ``finetune_epochs`` of Adam in minibatches of
-    ``batch_size``, through ``course_lib.train.fit``).
+    ``batch_size``, through ``course_lib.train.fit``).  label_smoothing:
+    passed to ``ssae.fine_tune`` (0: the labels as given; on the small
+    set's validation scenes 0.1-0.3 gave the cascade 86-88 % against 85 %,
+    1-2 scenes of 80, and left the closed loop's gap to the exhaustive
+    window to chance: it ranged from -5 to +5 points between trainings).
     hard_negative_rounds: rounds of hard-negative mining (default none): the
     detector is run on ``hard_negative_scenes`` training scenes, the
     rectangles it ranks high that match no ground truth are added as
@@ -795,7 +800,8 @@ def train_lenz(
     for j, net in enumerate(("small", "large")):
         scorer = GraspScorer(stacks[net])
         histories[net] = fine_tune(scorer, X_lab, y_lab, V_lab, epochs=finetune_epochs, seed=_sub_seed(seed, 4, j),
-                                   batch_size=batch_size, val=val, progress=progress)
+                                   batch_size=batch_size, label_smoothing=label_smoothing, val=val,
+                                   progress=progress)
         nets[net] = scorer
     seconds["finetune"] = time.perf_counter() - t
     detector = LenzDetector(stats, nets["small"], nets["large"], mask_scaling=mask_scaling, search=search)
@@ -815,8 +821,8 @@ def train_lenz(
         y_lab = np.concatenate([y_lab, np.zeros(len(Xh), np.int64)])
         for j, net in enumerate(("small", "large")):
             histories[net] = fine_tune(nets[net], X_lab, y_lab, V_lab, epochs=hard_negative_epochs,
-                                       seed=_sub_seed(seed, 6, r, j), batch_size=batch_size, val=val,
-                                       progress=progress)
+                                       seed=_sub_seed(seed, 6, r, j), batch_size=batch_size,
+                                       label_smoothing=label_smoothing, val=val, progress=progress)
         say(f"hard negatives, round {r + 1}: {len(Xh)} mined")
     seconds["hard_negatives"] = time.perf_counter() - t
 
@@ -827,6 +833,7 @@ def train_lenz(
         "n_positive": int((y_lab == 1).sum()), "n_negative": int((y_lab == 0).sum()), "n_hard_negative": int(n_hard),
         "n_pretrain_patches": int(len(pool)), "pretrain_epochs": int(pretrain_epochs),
         "finetune_epochs": int(finetune_epochs), "hard_negative_rounds": int(hard_negative_rounds),
+        "label_smoothing": float(label_smoothing),
         "n_random": int(n_random), "n_jitter": int(n_jitter), "near_misses": bool(near_misses),
         "n_unlabelled": int(n_unlabelled),
         "final_loss": {k: float(h.loss[-1]) for k, h in histories.items() if h.loss},

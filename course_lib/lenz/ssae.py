@@ -656,6 +656,7 @@ def fine_tune(
     lr: float | None = None,
     batch_size: int | None = 64,
     val: tuple | None = None,
+    label_smoothing: float = 0.0,
     checkpoint=None,
     resume: bool = False,
     overwrite: bool = False,
@@ -670,6 +671,9 @@ def fine_tune(
     ``penalties=True``) each layer's weight penalties as pre-trained: the L1
     weight decay and, for a layer pre-trained with ``structured=True``, the
     structured penalty of eq. (9), scaled as in pre-training.
+    label_smoothing: the targets become ``y * (1 - e) + e / 2`` for this e
+    in [0, 1) (0: the labels as given), so that the outputs stop short of
+    0 and 1.
     optimizer: ``'adam'`` (default: lr 1e-3, minibatches of ``batch_size``)
     or ``'lbfgs'`` (full batch, lr 1).  On the tiny set's 611 training
     patches (24 x 24, Lenz's 7 channels) the defaults of :func:`pretrain_stack`
@@ -695,9 +699,14 @@ def fine_tune(
         lr = 1e-3 if optimizer == "adam" else 1.0
     bs = None if optimizer == "lbfgs" else batch_size
 
+    smooth = float(label_smoothing)
+    if not (0.0 <= smooth < 1.0):
+        raise ValueError(f"label_smoothing: expected a number in [0, 1), got {label_smoothing!r}")
+
     def loss(model, batch):
         xb, yb = batch
-        terms = {"bce": nn.functional.binary_cross_entropy_with_logits(model(xb), yb)}
+        target = yb * (1.0 - smooth) + 0.5 * smooth if smooth else yb
+        terms = {"bce": nn.functional.binary_cross_entropy_with_logits(model(xb), target)}
         if penalties:
             for layer in model.layers:
                 for k, val_ in layer.weight_terms().items():
