@@ -98,8 +98,8 @@ def _cmd_train_lenz(args: argparse.Namespace) -> int:
         pretrain=not args.no_pretrain, structured=not args.no_structured, mask_scaling=not args.no_mask_scaling,
         n_random=args.random_negatives, n_unlabelled=args.unlabelled, max_pretrain_patches=args.pretrain_patches,
         pretrain_epochs=args.pretrain_epochs, finetune_epochs=args.epochs, hard_negative_rounds=args.hard_negatives,
-        hard_negative_scenes=args.hard_negative_scenes, label_smoothing=args.label_smoothing, seed=args.seed, progress=not args.no_progress,
-        log=log or (lambda msg: None))
+        hard_negative_scenes=args.hard_negative_scenes, label_smoothing=args.label_smoothing, seed=args.seed,
+        progress=not args.no_progress, log=log or (lambda msg: None))
     # held-out report: test scenes with at least one positive grasp (none can be right on the others)
     test = subset(test_pos)
     keep = [i for i in range(len(test)) if len(test[i]["grasps"])]
