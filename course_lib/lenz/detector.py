@@ -341,11 +341,8 @@ class LenzDetector:
             times["candidates"] = 0.0
             if net == "small":  # the second stage, as in the cascade: the large net re-scores the best
                 fin = loop.grasps[: s["n_rerank"]]
-                small_vote = None
-                if vote is not None and s["vote_small"] and len(fin):
-                    small_vote = _search.neighbourhood_vote(loop.first_stage[:, :5], loop.first_stage[:, 5], vote,
-                                                            at=fin)
-                rows, seg, prob = _search.rerank(fin, large, loop.segment[: s["n_rerank"]], vote, small_vote)
+                rows, seg, prob = _search.rerank(fin, large, loop.segment[: s["n_rerank"]], vote,
+                                                 loop.first_stage if s["vote_small"] else None)
                 res = _search.SearchResult(rows, seg, {"small": loop.n_evaluations, "large": len(fin)},
                                            "closed_loop", history=loop.history, first_stage=loop.first_stage,
                                            probability=prob)

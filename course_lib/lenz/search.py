@@ -530,14 +530,21 @@ def rank(grasps, probability, segment=None, vote_step_px: float | None = None, s
     return r.grasps, r.segment, r.probability
 
 
-def rerank(finalists, score_fn: Callable, segment=None, vote_step_px: float | None = None, small_vote=None):
+def rerank(finalists, score_fn: Callable, segment=None, vote_step_px: float | None = None, first_stage=None):
     """The second stage of the cascade: re-score the finalists with the large network and :func:`rank` them.
 
-    finalists: (K, 5); score_fn: ``(K, 5) -> (K,)``, called once;
-    small_vote: as in :func:`rank`.
+    finalists: (K, 5); score_fn: ``(K, 5) -> (K,)``, called once.
+    first_stage: (M, 6) or None: every rectangle the small network scored,
+    with its score; with ``vote_step_px`` the finalists are then ranked by
+    the mean of the large network's vote and the small network's
+    :func:`neighbourhood_vote` over these (``small_vote`` of :func:`rank`).
     Returns ``(grasps (K, 6), segment (K,), probability (K,))``, best first.
     """
     g, seg = _candidate_args(finalists, segment)
+    small_vote = None
+    if first_stage is not None and vote_step_px is not None:
+        first = np.asarray(first_stage, dtype=np.float64).reshape(-1, 6)
+        small_vote = neighbourhood_vote(first[:, :5], first[:, 5], vote_step_px, at=g)
     return rank(g, _scores(score_fn, g, "score_large"), seg, vote_step_px, small_vote)
 
 
@@ -566,11 +573,8 @@ def cascade_search(candidates, score_small: Callable, score_large: Callable, seg
     n_rerank = _count(n_rerank, "n_rerank")
     s_small = _scores(score_small, g, "score_small")
     top = np.argsort(-s_small, kind="stable")[:n_rerank]
-    small_vote = None
-    if both_vote and vote_step_px is not None:
-        small_vote = neighbourhood_vote(g, s_small, vote_step_px, at=g[top])
-    rows, seg_out, prob = rerank(g[top], score_large, seg[top], vote_step_px, small_vote)
     first = np.column_stack([g, s_small]) if len(g) else np.zeros((0, 6))
+    rows, seg_out, prob = rerank(g[top], score_large, seg[top], vote_step_px, first if both_vote else None)
     return SearchResult(rows, seg_out, {"small": len(g), "large": len(top)}, "cascade", first_stage=first,
                         probability=prob)
 
