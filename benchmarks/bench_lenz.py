@@ -62,15 +62,15 @@ def _threads(n: int) -> None:
     cv2.setNumThreads(n)
 
 
-def _accuracy(det, samples, search: str) -> dict:
+def _accuracy(det, samples, search: str, seed: int = 0) -> dict:
     from course_lib.lenz.detector import evaluate_detector
 
-    return evaluate_detector(det, samples, search=search)
+    return evaluate_detector(det, samples, search=search, seed=seed)
 
 
 def run(quick: bool = False, seed: int = SEED) -> list[Row]:
     from course_lib.baselines import MaskCentreBaseline
-    from course_lib.lenz.detector import DEFAULT_CHECKPOINT, LenzDetector, evaluate_detector, split_scenes, train_lenz
+    from course_lib.lenz.detector import DEFAULT_CHECKPOINT, LenzDetector, split_scenes, train_lenz
     from course_lib.metrics import evaluate
 
     _threads(1)
@@ -118,8 +118,7 @@ def run(quick: bool = False, seed: int = SEED) -> list[Row]:
                     100 * ex["accuracy"], True, 1.0, "Wang 2016 report about 8x faster and +1.3 %"))
     # the loop draws its samples: the same test scenes under other loop seeds show its spread
     loop_seeds = (0, 1) if quick else (0, 1, 2, 3)
-    spread = [100 * cl["accuracy"]] + [100 * evaluate_detector(det, test, "closed_loop", seed=k)["accuracy"]
-                                       for k in loop_seeds[1:]]
+    spread = [100 * cl["accuracy"]] + [100 * _accuracy(det, test, "closed_loop", k)["accuracy"] for k in loop_seeds[1:]]
     rows.append(Row(f"closed loop: top-1, mean of seeds {loop_seeds[0]}-{loop_seeds[-1]}",
                     float(np.mean(spread)), "%", "exhaustive window", 100 * ex["accuracy"], True, 1.0,
                     "per seed: " + ", ".join(f"{a:.1f}" for a in spread) + " %"))
