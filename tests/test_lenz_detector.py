@@ -59,13 +59,15 @@ def a_scene(tiny):
 @pytest.mark.parametrize("search", ["cascade", "exhaustive", "closed_loop"])
 def test_predict_returns_sorted_probabilities_with_counts(detector, tiny, search):
     s = a_scene(tiny)
-    p = detector.predict(s, search)
+    ex = detector.explain(s, search)
+    p = ex.predictions
+    assert np.array_equal(p, detector.predict(s, search))  # predict is explain's rows, and keeps no state
     assert p.ndim == 2 and p.shape[1] == 6 and 0 < len(p) <= 100
     assert np.all(np.isfinite(p))
     assert np.all((p[:, 5] > 0) & (p[:, 5] < 1))
     assert np.all(np.diff(p[:, 5]) <= 0)
     assert np.all((p[:, 4] >= -np.pi / 2) & (p[:, 4] < np.pi / 2))
-    st = detector.last_stats
+    st = ex.stats
     assert st["search"] == search and st["n_evaluations"] == st["n_small"] + st["n_large"]
     if search == "cascade":
         assert st["n_small"] == st["n_candidates"] > 100 and st["n_large"] == 100
@@ -73,14 +75,14 @@ def test_predict_returns_sorted_probabilities_with_counts(detector, tiny, search
         assert st["n_small"] == 0 and st["n_large"] == st["n_candidates"]
     else:  # the small net drives the loop, the large one re-scores its best 100
         assert st["n_small"] > 100 and st["n_large"] == 100
-        assert st["n_small"] == len(detector.last_result.first_stage)
+        assert st["n_small"] == len(ex.result.first_stage)
     # every prediction lies at least half on a searched segment
     segs = detector.searched(detector.segments(s))
     union = np.logical_or.reduce([sg.mask for sg in segs])
     assert np.all(mask_fraction(p[:, :5], union) >= 0.5)
     # the scores are neighbourhood votes of the large network's probabilities, which are kept beside them,
     # averaged (cascade, closed loop) with the small network's vote over every rectangle it scored
-    res = detector.last_result
+    res = ex.result
     prob = res.probability
     ch, ok = detector.channels(s)
     assert np.allclose(detector.score(ch, ok, p[:5, :5], "large"), prob[:5], rtol=1e-5, atol=1e-9)
@@ -96,32 +98,33 @@ def test_predict_returns_sorted_probabilities_with_counts(detector, tiny, search
 
 def test_without_the_vote_the_score_is_the_probability(detector, tiny):
     plain = LenzDetector(detector.whitening, detector.small, detector.large, search={**detector.search, "vote": False})
-    p = plain.predict(a_scene(tiny), "cascade")
-    assert np.array_equal(p[:, 5], plain.last_result.probability)
-    voted = detector.predict(a_scene(tiny), "cascade")
-    assert np.allclose(np.sort(p[:, 5]), np.sort(detector.last_result.probability))
+    ex_plain = plain.explain(a_scene(tiny), "cascade")
+    p = ex_plain.predictions
+    assert np.array_equal(p[:, 5], ex_plain.result.probability)
+    ex_voted = detector.explain(a_scene(tiny), "cascade")
+    voted = ex_voted.predictions
+    assert np.allclose(np.sort(p[:, 5]), np.sort(ex_voted.result.probability))
     assert not np.array_equal(voted[:, 5], p[:, 5])
     # vote_small=False: the large network's vote alone
     large_only = LenzDetector(detector.whitening, detector.small, detector.large,
                               search={**detector.search, "vote_small": False})
-    q = large_only.predict(a_scene(tiny), "cascade")
-    res = large_only.last_result
+    ex_q = large_only.explain(a_scene(tiny), "cascade")
+    q, res = ex_q.predictions, ex_q.result
     assert np.allclose(q[:, 5], neighbourhood_vote(res.grasps[:, :5], res.probability, lenz_step_px(a_scene(tiny)["depth"].shape)))
     assert not np.allclose(np.sort(q[:, 5]), np.sort(voted[:, 5]))
 
 
 def test_closed_loop_asks_far_fewer_questions_than_the_grid(detector, tiny):
     s = a_scene(tiny)
-    detector.predict(s, "exhaustive")
-    n_grid = detector.last_stats["n_evaluations"]
-    detector.predict(s, "closed_loop")
-    assert detector.last_stats["n_evaluations"] * 4 < n_grid
-    history = detector.last_result.history
+    n_grid = detector.explain(s, "exhaustive").stats["n_evaluations"]
+    loop = detector.explain(s, "closed_loop")
+    assert loop.stats["n_evaluations"] * 4 < n_grid
+    history = loop.result.history
     rounds = [h for h in history if not h.get("completion")]
     assert len(rounds) == detector.search["closed_loop_iter"] + 1
     # with the vote on, one last round scores the best cells' grid neighbours
     assert detector.search["vote"] and history[-1].get("completion")
-    assert sum(len(h["scores"]) for h in history) == detector.last_stats["n_small"]
+    assert sum(len(h["scores"]) for h in history) == loop.stats["n_small"]
 
 
 def test_evaluate_detector_passes_the_loop_seed(detector, tiny):
@@ -139,9 +142,9 @@ def test_evaluate_detector_passes_the_loop_seed(detector, tiny):
 def test_predict_without_objects_is_empty(detector, tiny):
     s = dict(a_scene(tiny))
     depth = np.full(s["depth"].shape, 0.7, np.float32)  # a bare table, square to the camera
-    p = detector.predict({**s, "depth": depth}, "cascade")
-    assert p.shape == (0, 6)
-    assert detector.last_stats["n_evaluations"] == 0
+    ex = detector.explain({**s, "depth": depth}, "cascade")
+    assert ex.predictions.shape == (0, 6)
+    assert ex.stats["n_evaluations"] == 0
 
 
 def test_bad_arguments_name_themselves(detector, tiny, tmp_path):

@@ -67,6 +67,7 @@ _EXPORTS = {
     # the detector
     "DEFAULT_CHECKPOINT": "detector",
     "LenzDetector": "detector",
+    "Explanation": "detector",
     "training_rectangles": "detector",
     "unlabelled_rectangles": "detector",
     "train_lenz": "detector",

@@ -53,8 +53,9 @@ sparse autoencoder and fine-tuned on labelled grasps, and by taking the best.
 
 ``predict(sample)`` returns (N, 6) ``[x, y, w, h, theta, score]`` best first
 (score: the vote, or the large net's probability without it, in (0, 1))
-and leaves what the call cost in ``last_stats`` and the search itself
-(rounds, first-stage scores, the probabilities) in ``last_result``.
+and keeps no state; ``explain(sample)`` returns the same rows with the
+search itself (rounds, first-stage scores, the probabilities) and what the
+call cost.
 
 Training (:func:`train_lenz`): patches of unlabelled rectangles around the
 objects (and of the labelled ones, labels ignored) pre-train both stacks
@@ -66,8 +67,8 @@ detector ranks high) fine-tune them.
 
 >>> from course_lib.datasets import load
 >>> det = LenzDetector.from_checkpoint(DEFAULT_CHECKPOINT)
->>> p = det.predict(load('tiny')[10])
->>> p.shape[1], det.last_stats['n_large']
+>>> ex = det.explain(load('tiny')[10])
+>>> ex.predictions.shape[1], ex.stats['n_large']
 (6, 100)
 """
 
@@ -77,6 +78,7 @@ import math
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
@@ -170,6 +172,23 @@ def synthetic_object_ids(samples) -> list[list[str]]:
 # --------------------------------------------------------------------------
 
 
+@dataclass
+class Explanation:
+    """What :meth:`LenzDetector.explain` returns for one sample.
+
+    predictions: (N, 6) ``[x, y, w, h, theta, score]``, best first (what
+        ``predict`` returns).
+    result: the :class:`~course_lib.lenz.search.SearchResult` (finalists,
+        first-stage scores, probabilities, the closed loop's rounds).
+    stats: search, n_segments, n_candidates, n_small, n_large,
+        n_evaluations and ``seconds`` per stage.
+    """
+
+    predictions: np.ndarray
+    result: object
+    stats: dict
+
+
 class LenzDetector:
     """Lenz's two-network grasp detector (see the module docstring).
 
@@ -184,9 +203,8 @@ class LenzDetector:
     workers: threads that cut and score chunks of rectangles in parallel
         (default: ``torch.get_num_threads()``; cv2 and torch release the GIL).
 
-    After each ``predict``: ``last_stats`` (a dict: search, n_candidates,
-    n_small, n_large, n_evaluations, n_segments, seconds per stage) and
-    ``last_result`` (the :class:`~course_lib.lenz.search.SearchResult`).
+    ``explain(sample)`` returns the predictions with the search trace (an
+    :class:`Explanation`); ``predict`` returns the predictions alone.
     """
 
     def __init__(self, whitening: WhiteningStats, small: GraspScorer, large: GraspScorer, *,
@@ -208,8 +226,6 @@ class LenzDetector:
         if workers is not None and (isinstance(workers, bool) or int(workers) < 1):
             raise ValueError(f"workers: expected a positive number of threads or None, got {workers!r}")
         self.workers = None if workers is None else int(workers)
-        self.last_stats: dict = {}
-        self.last_result = None
 
     # --- properties ----------------------------------------------------------
 
@@ -289,7 +305,16 @@ class LenzDetector:
 
     def predict(self, sample: dict, search: str = "cascade", *, segments: list | None = None,
                 top_k: int | None = None, seed=0) -> np.ndarray:
-        """Grasps of one RGB-D sample, best first.
+        """Grasps of one RGB-D sample, best first: ``explain(...).predictions``.
+
+        The arguments are those of :meth:`explain`.  The detector keeps no
+        state between calls; use :meth:`explain` for the search trace.
+        """
+        return self.explain(sample, search, segments=segments, top_k=top_k, seed=seed).predictions
+
+    def explain(self, sample: dict, search: str = "cascade", *, segments: list | None = None,
+                top_k: int | None = None, seed=0) -> "Explanation":
+        """Grasps of one RGB-D sample with the search that found them.
 
         sample: a dict with rgb, depth, K.  search: 'cascade' (default),
         'exhaustive' or 'closed_loop' (see the module docstring).
@@ -301,11 +326,13 @@ class LenzDetector:
         (the neighbourhood vote of the large network's probabilities, or with
         ``search['vote'] = False`` the probability itself; in (0, 1)),
         N <= top_k (the cascade and the closed loop return their 100
-        finalists); (0, 6) when there is no object.  Sets ``last_stats``
-        (search, n_segments, n_candidates, n_small, n_large, n_evaluations,
-        seconds per stage) and ``last_result`` (the ``SearchResult``, with
-        the probabilities in ``probability`` and the closed loop's rounds in
-        ``history``).
+        finalists); (0, 6) when there is no object.
+
+        Returns an :class:`Explanation`: ``predictions`` (those rows),
+        ``result`` (the ``SearchResult``, with the probabilities in
+        ``probability`` and the closed loop's rounds in ``history``) and
+        ``stats`` (search, n_segments, n_candidates, n_small, n_large,
+        n_evaluations, seconds per stage).
         """
         if search not in SEARCHES:
             raise ValueError(f"search: expected one of {SEARCHES}, got {search!r}")
@@ -374,12 +401,11 @@ class LenzDetector:
                                dtype=np.int64)
         out = res.grasps[:top_k].copy()
         times["total"] = time.perf_counter() - t0
-        self.last_result = res
-        self.last_stats = {
+        stats = {
             "search": search, "n_segments": len(used), "n_candidates": n_candidates, "n_small": int(n_small),
             "n_large": int(n_large), "n_evaluations": int(n_small + n_large), "seconds": times,
         }
-        return out
+        return Explanation(out, res, stats)
 
     # --- checkpoints -----------------------------------------------------------
 
@@ -634,8 +660,7 @@ def _mine_hard_negatives(detector: LenzDetector, samples, n_top: int, progress: 
 
     P, M = [], []
     for s in _progress(samples, progress, "mine hard negatives", total=len(samples)):
-        detector.predict(s, "cascade")
-        res = detector.last_result
+        res = detector.explain(s, "cascade").result
         rows = [res.grasps[:n_top, :5]]
         if res.first_stage is not None and len(res.first_stage):
             fs = res.first_stage
@@ -867,9 +892,10 @@ def evaluate_detector(detector: LenzDetector, samples, search: str = "cascade", 
     preds, secs, evals, small, large = [], [], [], [], []
     for s in _progress(samples, progress, f"evaluate ({search})", total=len(samples)):
         t = time.perf_counter()
-        preds.append(detector.predict(s, search, seed=seed))
+        ex = detector.explain(s, search, seed=seed)
+        preds.append(ex.predictions)
         secs.append(time.perf_counter() - t)
-        st = detector.last_stats
+        st = ex.stats
         evals.append(st["n_evaluations"])
         small.append(st["n_small"])
         large.append(st["n_large"])
