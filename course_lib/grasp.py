@@ -30,6 +30,13 @@ def normalize_angle(theta):
     -1.5707963267948966
     >>> float(normalize_angle(3 * np.pi / 4))
     -0.7853981633974483
+
+    The result is always strictly below pi/2.  For an input a hair below
+    the cut (-pi/2 less one ulp) ``np.mod`` rounds up to exactly pi, which
+    would give pi/2; the guard folds that onto -pi/2, the same grasp angle:
+
+    >>> float(normalize_angle(np.nextafter(-np.pi / 2, -np.inf)))
+    -1.5707963267948966
     """
     theta = np.asarray(theta, dtype=np.float64)
     out = np.mod(theta + np.pi / 2, np.pi) - np.pi / 2
@@ -41,9 +48,24 @@ def as_grasps(g, name: str = "g", width: int = 5) -> np.ndarray:
     """Check and convert an array of grasps to (N, width) float64.
 
     A single grasp of shape (5,) becomes (1, 5).  Raises ValueError naming
-    the argument when the shape is wrong or a value is not finite.
+    the argument when the shape is wrong, an entry is not a real number
+    (complex numbers, dicts, strings that are not numbers, ragged lists) or
+    a value is not finite.
+
+    >>> as_grasps([1, 2, 3, 4, 0.5])
+    array([[1. , 2. , 3. , 4. , 0.5]])
+    >>> as_grasps([[1j, 0, 1, 1, 0]], "pred")
+    Traceback (most recent call last):
+    ...
+    ValueError: pred: expected an (N, 5) array of real numbers [x, y, w, h, theta] (complex values)
     """
-    arr = np.asarray(g, dtype=np.float64)
+    try:
+        raw = g if isinstance(g, np.ndarray) else np.asarray(g)
+        if raw.dtype.kind == "c":  # a cast to float would drop the imaginary part without a word
+            raise TypeError("complex values")
+        arr = np.asarray(raw, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{name}: expected an (N, {width}) array of real numbers [x, y, w, h, theta] ({err})") from None
     if arr.ndim == 1 and arr.shape[0] >= width:
         arr = arr[None, :]
     if arr.ndim != 2 or arr.shape[1] < width:

@@ -115,6 +115,19 @@ def test_normalize_angle_golden():
     assert float(normalize_angle(-1e-300)) == pytest.approx(0.0)
 
 
+def test_normalize_angle_guard_at_the_cut():
+    """The docstring's case: one ulp below -pi/2, theta + pi/2 = -2.2e-16 and np.mod(-2.2e-16, pi)
+    rounds to exactly pi, so the plain formula gives pi/2, outside [-pi/2, pi/2).  The guard
+    (``>= pi/2``) folds it onto -pi/2, the same grasp angle; ``> pi/2`` would leave pi/2."""
+    theta = np.nextafter(-np.pi / 2, -np.inf)
+    assert np.mod(theta + np.pi / 2, np.pi) - np.pi / 2 == np.pi / 2  # the case exists
+    out = normalize_angle(theta)
+    assert float(out) == -np.pi / 2
+    below = np.nextafter(-np.pi / 2 * np.array([1, 3, 5, -1, -3]), -np.inf)  # a hair below odd multiples
+    out = normalize_angle(below)
+    assert np.all((out >= -np.pi / 2) & (out < np.pi / 2)), out
+
+
 @pytest.mark.parametrize("shape", [(3, 3, 2), (4, 3), (3, 4, 3), (8,), (2, 4, 2, 1)])
 def test_from_corners_bad_shape(shape):
     with pytest.raises(ValueError, match="^c:"):
@@ -142,3 +155,12 @@ def test_as_grasps_names_argument_and_keeps_extra_columns():
         as_grasps(np.zeros((2, 4)), "pred")
     with pytest.raises(ValueError, match="^pred:"):
         as_grasps([[0, 0, np.nan, 1, 0]], "pred")
+
+
+@pytest.mark.parametrize("bad", [[[1j, 0, 1, 1, 0]], np.array([[0, 0, 1, 1, 0]], complex), [{"x": 1}] * 5,
+                                 [[0, 0, 1, 1, {}]], [[0, 0, 1, 1, 0], [1, 2]], [[0, 0, 1, 1, "wide"]], None])
+def test_as_grasps_rejects_entries_that_are_not_real_numbers(bad):
+    """Complex numbers (whose imaginary part a float cast would drop), dicts, ragged rows, words:
+    a ValueError naming the argument, never a TypeError."""
+    with pytest.raises(ValueError, match="^pred:"):
+        as_grasps(bad, "pred")
