@@ -1,4 +1,4 @@
-"""Widget callbacks: one ``event_view.encoding_view`` call per encoding on 1 M events at 260 x 346.
+"""Widget callbacks: one ``views.events.encoding_view`` call per encoding on 1 M events at 260 x 346.
 
 The event-window explorer redraws on every slider step, so one update (cut
 the window, encode it, colour it, PNG-encode it) must take at most 150 ms
@@ -43,7 +43,7 @@ def realistic_events(n: int, duration_s: float = 0.1, seed: int = 3) -> np.ndarr
 
 
 def run(quick: bool) -> list[Row]:
-    from course_lib import event_view
+    from course_lib.views import events as event_view
 
     n = 1_000_000
     ev = realistic_events(n, duration_s=0.05 if quick else 0.1)

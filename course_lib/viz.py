@@ -1,9 +1,10 @@
-"""Drawing for the notebooks: grasp rectangles, object masks, depth maps and events.
+"""Drawing helpers that several notebooks share: grasp rectangles, corners, masks, maps and events.
 
 Every drawing function takes numpy arrays and returns a new (H, W, 3) uint8
 RGB image; the input is never changed.  Only :func:`show` (images in a
-notebook figure) and :func:`pixel_trace_figure` (a plot) use matplotlib, so
-the drawing a widget callback does stays cheap.
+notebook figure) uses matplotlib, so the drawing a widget callback does
+stays cheap.  The figures of a single notebook live in its module of
+:mod:`course_lib.views`.
 
 Grasp rectangles are drawn the way the grasp papers draw them (Jiang 2011,
 Lenz 2015): the two jaw (gripper plate) edges in one colour, the two opening
@@ -11,16 +12,15 @@ edges in another, and a dot at the centre.  With the corner order of
 :mod:`course_lib.grasp`, the opening edges are p0 -> p1 and p2 -> p3, and the
 jaw edges are p1 -> p2 and p3 -> p0.
 
-Events (``EVENT_DTYPE`` arrays, see :mod:`course_lib.eventtypes`) are drawn
-ON red and OFF blue (:func:`draw_events`); :func:`encoding_to_rgb` colours
-any event encoding (frequency, count, time surface, voxel grid) with black
-where there were no events.
+Maps: :func:`depth_to_rgb` (depth), :func:`draw_height_map` (heights above
+the table) and :func:`normals_to_rgb` (surface normals).  Events
+(``EVENT_DTYPE`` arrays, see :mod:`course_lib.eventtypes`) are drawn ON red
+and OFF blue (:func:`draw_events`).  :func:`put_label` writes legible text
+on any background.
 
-3-D geometry (notebook 04): :func:`draw_height_map` colours heights above the
-table, :func:`normals_to_rgb` colours surface normals, and
-:func:`draw_point_cloud` (matplotlib 3-D, a figure) shows a point cloud with
-a fitted plane and grasp approach arrows.  Open3D's viewer needs a window,
-so it is not used.
+Names that moved to a view keep working here (``viz.encoding_to_rgb``,
+``viz.draw_event_rate``, ``viz.pixel_trace_figure``,
+``viz.draw_point_cloud``): they load their view module on first use.
 
 >>> import numpy as np
 >>> img = draw_grasps(np.zeros((40, 60, 3), np.uint8), [[30, 20, 30, 10, 0.0]])
@@ -35,6 +35,7 @@ import colorsys
 import cv2
 import numpy as np
 
+from course_lib.checks import check_sensor_size
 from course_lib.eventtypes import as_events
 from course_lib.grasp import as_grasps, to_corners
 
@@ -52,14 +53,14 @@ __all__ = [
     "ON_COLOR",
     "OFF_COLOR",
     "EVENT_BACKGROUND",
-    "ENCODING_KINDS",
     "draw_events",
-    "encoding_to_rgb",
-    "draw_event_rate",
-    "pixel_trace_figure",
     "draw_height_map",
     "normals_to_rgb",
-    "draw_point_cloud",
+    "as_rgb",
+    "as_color",
+    "put_label",
+    "FONT",
+    "CMAPS",
 ]
 
 #: Default colour of the jaw (plate) edges, RGB: red, as in Jiang 2011 / Lenz 2015.
@@ -68,9 +69,11 @@ JAW_COLOR = (255, 0, 0)
 OPENING_COLOR = (0, 0, 255)
 
 _SHIFT = 4  # cv2 fixed-point bits: coordinates are drawn to 1/16 pixel
-_FONT = cv2.FONT_HERSHEY_SIMPLEX
+#: The font of every label drawn into an image.
+FONT = cv2.FONT_HERSHEY_SIMPLEX
 
-_CMAPS = {
+#: The OpenCV colour maps :func:`depth_to_rgb` and :func:`draw_height_map` take, by name.
+CMAPS = {
     "viridis": cv2.COLORMAP_VIRIDIS,
     "magma": cv2.COLORMAP_MAGMA,
     "inferno": cv2.COLORMAP_INFERNO,
@@ -84,7 +87,7 @@ _CMAPS = {
 # ----------------------------------------------------------------------------- helpers
 
 
-def _as_rgb(rgb, name: str = "rgb") -> np.ndarray:
+def as_rgb(rgb, name: str = "rgb") -> np.ndarray:
     """A (H, W, 3) uint8 copy of an RGB image; (H, W) grey images are stacked to three channels."""
     arr = np.asarray(rgb)
     if arr.dtype != np.uint8:
@@ -96,7 +99,8 @@ def _as_rgb(rgb, name: str = "rgb") -> np.ndarray:
     return np.ascontiguousarray(arr).copy()
 
 
-def _as_color(color, name: str) -> tuple[int, int, int]:
+def as_color(color, name: str) -> tuple[int, int, int]:
+    """An RGB triple of ints in [0, 255], or ValueError naming ``name``."""
     c = np.asarray(color)
     if c.shape != (3,) or not np.all(np.isfinite(c)) or np.any(c < 0) or np.any(c > 255):
         raise ValueError(f"{name}: expected an RGB triple of values in [0, 255], got {color!r}")
@@ -108,10 +112,10 @@ def _fixed(p: np.ndarray) -> tuple[int, int]:
     return int(round(float(p[0]) * (1 << _SHIFT))), int(round(float(p[1]) * (1 << _SHIFT)))
 
 
-def _put_label(img: np.ndarray, text: str, org: tuple[int, int], scale: float = 0.35) -> None:
+def put_label(img: np.ndarray, text: str, org: tuple[int, int], scale: float = 0.35) -> None:
     """White text with a dark outline, legible on any background (draws in place)."""
-    cv2.putText(img, text, org, _FONT, scale, (0, 0, 0), 3, cv2.LINE_AA)
-    cv2.putText(img, text, org, _FONT, scale, (255, 255, 255), 1, cv2.LINE_AA)
+    cv2.putText(img, text, org, FONT, scale, (0, 0, 0), 3, cv2.LINE_AA)
+    cv2.putText(img, text, org, FONT, scale, (255, 255, 255), 1, cv2.LINE_AA)
 
 
 def palette(n: int) -> np.ndarray:
@@ -167,12 +171,12 @@ def draw_grasps(
     >>> int(img.max())                                 # the input is left alone
     0
     """
-    out = _as_rgb(rgb)
+    out = as_rgb(rgb)
     g = as_grasps(grasps, "grasps")
     if g.shape[1] not in (5, 6):
         raise ValueError(f"grasps: expected (N, 5) or (N, 6) columns, got shape {g.shape}")
-    jaw = _as_color(jaw_color, "jaw_color")
-    opening = _as_color(opening_color, "opening_color")
+    jaw = as_color(jaw_color, "jaw_color")
+    opening = as_color(opening_color, "opening_color")
     if int(thickness) != thickness or thickness < 1:
         raise ValueError(f"thickness: expected an integer >= 1, got {thickness!r}")
     thickness = int(thickness)
@@ -196,7 +200,7 @@ def draw_grasps(
         cv2.circle(out, centre, radius, jaw, -1, cv2.LINE_AA, _SHIFT)
         if labels and scores is not None:
             org = (int(round(g[i, 0])) + thickness + 3, int(round(g[i, 1])) - thickness - 3)
-            _put_label(out, f"{scores[i]:.2f}", org)
+            put_label(out, f"{scores[i]:.2f}", org)
     return out
 
 
@@ -211,9 +215,9 @@ def draw_corners(rgb, grasps, color=(255, 255, 0), labels: bool = True) -> np.nd
     >>> out[15, 15].tolist()   # p0, the top-left corner when theta = 0
     [255, 255, 0]
     """
-    out = _as_rgb(rgb)
+    out = as_rgb(rgb)
     g = as_grasps(grasps, "grasps")
-    col = _as_color(color, "color")
+    col = as_color(color, "color")
     if g.shape[0] == 0:
         return out
     corners = to_corners(g[:, :5])
@@ -225,7 +229,7 @@ def draw_corners(rgb, grasps, color=(255, 255, 0), labels: bool = True) -> np.nd
                 away = corners[i, k] - centre
                 away = away / max(float(np.hypot(*away)), 1e-9)
                 at = corners[i, k] + 9.0 * away - np.array([7.0, -4.0])
-                _put_label(out, f"p{k}", (int(round(at[0])), int(round(at[1]))), scale=0.4)
+                put_label(out, f"p{k}", (int(round(at[0])), int(round(at[1]))), scale=0.4)
     return out
 
 
@@ -275,7 +279,7 @@ def draw_masks(rgb, masks, alpha: float = 0.4, colors=None, labels=True) -> np.n
     >>> out[1, 1].tolist(), out[0, 0].tolist()
     ([100, 50, 0], [0, 0, 0])
     """
-    out = _as_rgb(rgb)
+    out = as_rgb(rgb)
     if not 0.0 <= float(alpha) <= 1.0:
         raise ValueError(f"alpha: expected a value in [0, 1], got {alpha!r}")
     stack, names = _mask_stack(masks, out.shape[:2])
@@ -304,10 +308,10 @@ def draw_masks(rgb, masks, alpha: float = 0.4, colors=None, labels=True) -> np.n
             ys, xs = np.nonzero(stack[j])
             if xs.size:
                 # above the mask's box (inside it when at the top edge), clear of grasp centres
-                (_, text_h), _ = cv2.getTextSize(text[j], _FONT, 0.35, 1)
+                (_, text_h), _ = cv2.getTextSize(text[j], FONT, 0.35, 1)
                 top = int(ys.min())
                 y = top - 3 if top - 3 >= text_h else top + text_h + 2
-                _put_label(out, text[j], (int(xs.min()), y))
+                put_label(out, text[j], (int(xs.min()), y))
     return out
 
 
@@ -319,8 +323,8 @@ def _map_arg(values, name: str, what: str, cmap: str) -> np.ndarray:
     v = np.asarray(values, dtype=np.float64)
     if v.ndim != 2:
         raise ValueError(f"{name}: expected an (H, W) {what}, got shape {np.shape(values)}")
-    if cmap != "gray" and cmap not in _CMAPS:
-        raise ValueError(f"cmap: expected one of {sorted(_CMAPS) + ['gray']}, got {cmap!r}")
+    if cmap != "gray" and cmap not in CMAPS:
+        raise ValueError(f"cmap: expected one of {sorted(CMAPS) + ['gray']}, got {cmap!r}")
     return v
 
 
@@ -330,7 +334,7 @@ def _colour_map(scaled: np.ndarray, valid: np.ndarray, cmap: str) -> np.ndarray:
     if cmap == "gray":
         out = np.repeat(level[:, :, None], 3, axis=2)
     else:
-        out = cv2.cvtColor(cv2.applyColorMap(level, _CMAPS[cmap]), cv2.COLOR_BGR2RGB)
+        out = cv2.cvtColor(cv2.applyColorMap(level, CMAPS[cmap]), cv2.COLOR_BGR2RGB)
     out[~valid] = 0
     return out
 
@@ -401,7 +405,7 @@ def side_by_side(*imgs, pad: int = 4, pad_value: int = 255) -> np.ndarray:
         raise ValueError("imgs: expected at least one image")
     if int(pad) != pad or pad < 0:
         raise ValueError(f"pad: expected a non-negative integer, got {pad!r}")
-    rgbs = [_as_rgb(im, f"imgs[{i}]") for i, im in enumerate(imgs)]
+    rgbs = [as_rgb(im, f"imgs[{i}]") for i, im in enumerate(imgs)]
     height = max(im.shape[0] for im in rgbs)
     width = sum(im.shape[1] for im in rgbs) + int(pad) * (len(rgbs) - 1)
     out = np.full((height, width, 3), pad_value, dtype=np.uint8)
@@ -467,24 +471,10 @@ ON_COLOR = (215, 25, 28)
 OFF_COLOR = (30, 90, 230)
 EVENT_BACKGROUND = (255, 255, 255)
 
-#: The encodings :func:`encoding_to_rgb` knows, and what each expects.
-ENCODING_KINDS = ("frequency", "count", "time_surface", "voxel_grid", "signed", "gray")
-
-
-def _sensor_hw(sensor_size) -> tuple[int, int]:
-    try:
-        hw = tuple(int(s) for s in sensor_size)
-    except (TypeError, ValueError):
-        raise ValueError(f"sensor_size: expected (H, W), got {sensor_size!r}") from None
-    if len(hw) != 2 or min(hw) < 1 or any(int(s) != s for s in sensor_size):
-        raise ValueError(f"sensor_size: expected (H, W) positive integers, got {sensor_size!r}")
-    return hw
-
-
 def _window_events(ev, sensor_size, t0, t1, name: str = "ev") -> tuple[np.ndarray, tuple[int, int]]:
     """The events with t0 <= t < t1 (None: unbounded), checked against sensor_size."""
     arr = as_events(ev, name)
-    hw = _sensor_hw(sensor_size)
+    hw = check_sensor_size(sensor_size)
     if t0 is not None and t1 is not None and t1 < t0:
         raise ValueError(f"t0, t1: expected t0 <= t1, got t0={t0}, t1={t1}")
     lo = 0 if t0 is None else int(np.searchsorted(arr["t"], t0, side="left"))
@@ -522,15 +512,15 @@ def draw_events(ev, sensor_size, t0=None, t1=None, background=None, on_color=ON_
     [255, 255, 255]
     """
     win, (hgt, wid) = _window_events(ev, sensor_size, t0, t1)
-    on = np.asarray(_as_color(on_color, "on_color"), np.float64)
-    off = np.asarray(_as_color(off_color, "off_color"), np.float64)
+    on = np.asarray(as_color(on_color, "on_color"), np.float64)
+    off = np.asarray(as_color(off_color, "off_color"), np.float64)
     if background is None:
         out = np.empty((hgt, wid, 3), np.uint8)
         out[:] = EVENT_BACKGROUND
     else:
         if not 0.0 <= float(dim) <= 1.0:
             raise ValueError(f"dim: expected a value in [0, 1], got {dim!r}")
-        out = _as_rgb(background, "background")
+        out = as_rgb(background, "background")
         if out.shape[:2] != (hgt, wid):
             raise ValueError(f"background: expected shape ({hgt}, {wid}) (sensor_size), got {out.shape[:2]}")
         out = np.round(out * float(dim)).astype(np.uint8)
@@ -545,248 +535,6 @@ def draw_events(ev, sensor_size, t0=None, t1=None, background=None, on_color=ON_
     return out
 
 
-def _robust_max(values: np.ndarray, percentile: float = 99.0) -> float:
-    """A scale for colour maps: the percentile of the non-zero magnitudes (1.0 when all are zero)."""
-    mag = np.abs(values[values != 0])
-    if mag.size == 0:
-        return 1.0
-    k = min(mag.size - 1, int(np.ceil(percentile / 100.0 * mag.size)) - 1)
-    return max(float(np.partition(mag, k)[k]), 1e-12)
-
-
-def _two_colour(on_level: np.ndarray, off_level: np.ndarray) -> np.ndarray:
-    """Additive colours on black: ON level (0..1) times ON_COLOR plus OFF level times OFF_COLOR."""
-    on = np.clip(on_level, 0.0, 1.0)[..., None] * np.asarray(ON_COLOR, np.float32)
-    off = np.clip(off_level, 0.0, 1.0)[..., None] * np.asarray(OFF_COLOR, np.float32)
-    return np.clip(np.rint(on + off), 0, 255).astype(np.uint8)
-
-
-def _signed_rgb(v: np.ndarray, vmax: float) -> np.ndarray:
-    scaled = v.astype(np.float32) / np.float32(vmax)
-    return _two_colour(scaled, -scaled)
-
-
-def _level_gray(v: np.ndarray, vmax: float) -> np.ndarray:
-    level = np.clip(np.rint(v.astype(np.float32) * np.float32(255.0 / vmax)), 0, 255).astype(np.uint8)
-    return np.repeat(level[:, :, None], 3, axis=2)
-
-
-def encoding_to_rgb(frame_or_channels, kind: str, vmax=None, cmap: str = "inferno", pad: int = 2) -> np.ndarray:
-    """Colour an event encoding for display; no events always shows black.
-
-    frame_or_channels: the encoding as numpy, (H, W) or (C, H, W).  kind:
-
-    * ``'frequency'``: (H, W) values in [0, 255] (the NeuroGrasp sigmoid
-      encoding) shown as grey levels, value v -> grey round(v);
-    * ``'count'``: (2, H, W) per-polarity counts, channel 0 ON and channel 1
-      OFF (``events.count_frame(..., polarity='split')``), shown ON red and
-      OFF blue, added on black; an (H, W) frame of counts in grey, or of
-      signed counts (any negative) as ``'signed'``;
-    * ``'time_surface'``: (H, W) values in [0, 1] through the colour map
-      ``cmap`` (an OpenCV map, see :func:`depth_to_rgb`; exact zeros black), or
-      (2, H, W) per-polarity surfaces (ON, OFF) in red and blue like counts;
-    * ``'voxel_grid'``: (B, H, W) signed bins, each shown as ``'signed'`` on one
-      common scale, left to right (bin 0 first), ``pad`` grey pixels apart;
-    * ``'signed'``: (H, W) signed values, positive red, negative blue;
-    * ``'gray'``: (H, W) non-negative values in grey.
-
-    vmax: the value shown at full colour for counts, signed values and gray
-    (default: the 99th percentile of the non-zero magnitudes, so a few hot
-    pixels do not wash out the rest); values above it saturate.  Ignored
-    for 'frequency' (fixed 0..255) and 'time_surface' (fixed 0..1).
-
-    Returns (H, W, 3) uint8 RGB ((H, B W + pad (B - 1), 3) for a voxel grid).
-
-    >>> encoding_to_rgb(np.array([[0.0, 118.0]]), "frequency")[..., 0].tolist()
-    [[0, 118]]
-    >>> encoding_to_rgb(np.array([[[1, 0]], [[0, 2]]]), "count", vmax=1)[0].tolist()  # (2, 1, 2): ON, OFF
-    [[215, 25, 28], [30, 90, 230]]
-    """
-    arr = np.asarray(frame_or_channels)
-    if kind not in ENCODING_KINDS:
-        raise ValueError(f"kind: expected one of {list(ENCODING_KINDS)}, got {kind!r}")
-    if arr.ndim not in (2, 3) or arr.size == 0:
-        raise ValueError(f"frame_or_channels: expected an (H, W) or (C, H, W) array, got shape {arr.shape}")
-    if not np.issubdtype(arr.dtype, np.number) or np.issubdtype(arr.dtype, np.complexfloating):
-        raise ValueError(f"frame_or_channels: expected real numbers, got dtype {arr.dtype}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError("frame_or_channels: contains NaN or inf")
-    if vmax is not None and not (np.isfinite(vmax) and vmax > 0):
-        raise ValueError(f"vmax: expected a positive number or None, got {vmax!r}")
-
-    def need(ndims, what):
-        if arr.ndim not in ndims or (arr.ndim == 3 and what == "two" and arr.shape[0] != 2):
-            raise ValueError(f"frame_or_channels: kind {kind!r} expects {what_shapes[kind]}, got shape {arr.shape}")
-
-    what_shapes = {"frequency": "(H, W)", "count": "(2, H, W) or (H, W)", "time_surface": "(H, W) or (2, H, W)",
-                   "voxel_grid": "(B, H, W)", "signed": "(H, W)", "gray": "(H, W)"}
-    if kind == "frequency":
-        need((2,), "")
-        if arr.min() < 0 or arr.max() > 255:
-            raise ValueError(f"frame_or_channels: a frequency encoding lies in [0, 255], got [{arr.min()}, {arr.max()}]")
-        return _level_gray(arr, 255.0)
-    if kind == "count":
-        need((2, 3), "two")
-        if arr.ndim == 3:
-            if arr.min() < 0:
-                raise ValueError("frame_or_channels: per-polarity counts must be non-negative")
-            scale = float(vmax) if vmax is not None else _robust_max(arr)
-            return _two_colour(arr[0] / np.float32(scale), arr[1] / np.float32(scale))
-        kind = "signed" if arr.min() < 0 else "gray"
-    if kind == "time_surface":
-        need((2, 3), "two")
-        if arr.min() < 0 or arr.max() > 1:
-            raise ValueError(f"frame_or_channels: a time surface lies in [0, 1], got [{arr.min()}, {arr.max()}]")
-        if arr.ndim == 3:
-            return _two_colour(arr[0], arr[1])
-        if cmap not in _CMAPS:
-            raise ValueError(f"cmap: expected one of {sorted(_CMAPS)}, got {cmap!r}")
-        level = np.clip(np.rint(arr.astype(np.float32) * 255.0), 0, 255).astype(np.uint8)
-        out = cv2.cvtColor(cv2.applyColorMap(level, _CMAPS[cmap]), cv2.COLOR_BGR2RGB)
-        out[arr == 0] = 0
-        return out
-    if kind == "voxel_grid":
-        need((3,), "")
-        scale = float(vmax) if vmax is not None else _robust_max(arr)
-        return side_by_side(*[_signed_rgb(b, scale) for b in arr], pad=pad, pad_value=128)
-    need((2,), "")
-    scale = float(vmax) if vmax is not None else _robust_max(arr)
-    if kind == "signed":
-        return _signed_rgb(arr, scale)
-    if arr.min() < 0:
-        raise ValueError("frame_or_channels: kind 'gray' expects non-negative values; use 'signed'")
-    return _level_gray(arr, scale)
-
-
-def draw_event_rate(edges_us, on_counts, off_counts, size=(260, 346)) -> np.ndarray:
-    """A bar chart of events per time bin, drawn with OpenCV: ON up in red, OFF down in blue.
-
-    edges_us: (B + 1,) increasing bin edges in microseconds.  on_counts,
-    off_counts: (B,) non-negative event counts per bin.  size: (H, W) of the
-    chart in pixels.  The vertical scale is symmetric, labelled with its
-    largest count; the time axis is labelled in ms at both ends.
-
-    Returns (H, W, 3) uint8 RGB on white.
-
-    >>> img = draw_event_rate([0, 1000, 2000], [5, 0], [0, 3], size=(100, 160))
-    >>> img.shape
-    (100, 160, 3)
-    """
-    hgt, wid = _sensor_hw(size)
-    edges = np.asarray(edges_us, dtype=np.float64).reshape(-1)
-    on = np.asarray(on_counts, dtype=np.float64).reshape(-1)
-    off = np.asarray(off_counts, dtype=np.float64).reshape(-1)
-    if edges.size < 2 or np.any(np.diff(edges) <= 0) or not np.all(np.isfinite(edges)):
-        raise ValueError(f"edges_us: expected at least 2 increasing finite bin edges, got {edges.size}")
-    nb = edges.size - 1
-    for name, c in (("on_counts", on), ("off_counts", off)):
-        if c.shape != (nb,) or np.any(c < 0) or not np.all(np.isfinite(c)):
-            raise ValueError(f"{name}: expected {nb} non-negative counts (one per bin), got shape {c.shape}")
-    out = np.full((hgt, wid, 3), 255, np.uint8)
-    left, right, top, bottom = 4, wid - 4, 14, hgt - 14
-    mid = (top + bottom) // 2
-    half = max(mid - top, 1)
-    peak = max(float(on.max()), float(off.max()), 1.0)
-    x = left + (edges - edges[0]) / (edges[-1] - edges[0]) * (right - left)
-    for k in range(nb):
-        x0, x1 = int(round(x[k])), max(int(round(x[k + 1])) - 1, int(round(x[k])))
-        up = int(round(on[k] / peak * half))
-        down = int(round(off[k] / peak * half))
-        if up:
-            cv2.rectangle(out, (x0, mid - up), (x1, mid - 1), ON_COLOR, -1)
-        if down:
-            cv2.rectangle(out, (x0, mid + 1), (x1, mid + down), OFF_COLOR, -1)
-    cv2.line(out, (left, mid), (right, mid), (0, 0, 0), 1)
-    ink = (40, 40, 40)
-    cv2.putText(out, f"ON  (max {int(peak)}/bin)", (left, top - 3), _FONT, 0.35, ink, 1, cv2.LINE_AA)
-    cv2.putText(out, "OFF", (left, bottom + 11), _FONT, 0.35, ink, 1, cv2.LINE_AA)
-    t_end = f"{edges[-1] / 1000.0:.1f} ms"
-    (tw, _), _ = cv2.getTextSize(t_end, _FONT, 0.35, 1)
-    cv2.putText(out, t_end, (right - tw, bottom + 11), _FONT, 0.35, ink, 1, cv2.LINE_AA)
-    cv2.putText(out, f"{edges[0] / 1000.0:.1f}", (left + 30, bottom + 11), _FONT, 0.35, ink, 1, cv2.LINE_AA)
-    return out
-
-
-def pixel_trace_figure(trace: dict, stamps: dict | None = None, title: str | None = None, figsize=(9.0, 4.0)):
-    """One pixel's log intensity, its memorised level, the thresholds and its events; returns the Figure.
-
-    trace: a dict as made by :func:`course_lib.event_view.pixel_trace`:
-
-    * ``t_us`` (T,) frame times, µs, and ``log`` (T,) the pixel's log
-      intensity (the emulator's lin-log response) at those times;
-    * ``ev_t`` (K,) event times, µs, and ``ev_p`` (K,) polarities +1/-1;
-    * ``ref_t`` (K + 1,) and ``ref`` (K + 1,): the memorised level from each
-      time on (first entry: the start of the trace; then one per event);
-    * ``pos_thres``, ``neg_thres``: the contrast thresholds (log units).
-
-    The plot shows the log intensity (black), the memorised level (grey
-    steps), the ON level ``ref + pos_thres`` and OFF level ``ref - neg_thres``
-    (dashed red and blue steps), the frame times (grey ticks at the bottom)
-    and each event as a tick: red ON, blue OFF, at its own time.  stamps:
-    optional ``{label: (K,) times in µs}``, other time stamps of the same
-    events (e.g. :func:`course_lib.event_view.restamp_at_frames`), drawn as
-    extra rows of ticks under the trace, so their timing can be compared.
-
-    >>> import numpy as np
-    >>> tr = {"t_us": np.array([0, 1000]), "log": np.array([0.0, 0.5]), "ev_t": np.array([400, 800]),
-    ...       "ev_p": np.array([1, 1]), "ref_t": np.array([0, 400, 800]), "ref": np.array([0.0, 0.2, 0.4]),
-    ...       "pos_thres": 0.2, "neg_thres": 0.2}
-    >>> fig = pixel_trace_figure(tr)
-    >>> len(fig.axes)
-    1
-    """
-    import matplotlib.pyplot as plt
-
-    missing = [k for k in ("t_us", "log", "ev_t", "ev_p", "ref_t", "ref", "pos_thres", "neg_thres") if k not in trace]
-    if missing:
-        raise ValueError(f"trace: missing keys {missing} (see course_lib.event_view.pixel_trace)")
-    t_ms = np.asarray(trace["t_us"], dtype=np.float64) / 1000.0
-    log = np.asarray(trace["log"], dtype=np.float64)
-    ev_t = np.asarray(trace["ev_t"], dtype=np.float64) / 1000.0
-    ev_p = np.asarray(trace["ev_p"])
-    ref_t = np.asarray(trace["ref_t"], dtype=np.float64) / 1000.0
-    ref = np.asarray(trace["ref"], dtype=np.float64)
-    if t_ms.shape != log.shape or t_ms.ndim != 1 or t_ms.size < 2:
-        raise ValueError(f"trace: 't_us' and 'log' must be (T,) with T >= 2, got {t_ms.shape} and {log.shape}")
-    if ev_t.shape != ev_p.shape or ref_t.shape != ref.shape or ref.shape[0] != ev_t.shape[0] + 1:
-        raise ValueError("trace: expected (K,) 'ev_t' and 'ev_p' and (K + 1,) 'ref_t' and 'ref'")
-    stamps = dict(stamps or {})
-    for name, ts in stamps.items():
-        if np.shape(ts) != ev_t.shape:
-            raise ValueError(f"stamps[{name!r}]: expected {ev_t.shape[0]} times (one per event), got {np.shape(ts)}")
-
-    fig, ax = plt.subplots(figsize=figsize)
-    step_t = np.append(ref_t, t_ms[-1])
-    step_ref = np.append(ref, ref[-1])
-    pos, neg = float(trace["pos_thres"]), float(trace["neg_thres"])
-    on_c, off_c = np.asarray(ON_COLOR) / 255.0, np.asarray(OFF_COLOR) / 255.0
-    ax.step(step_t, step_ref + pos, where="post", color=on_c, ls="--", lw=1, label="ON level (ref + θ_on)")
-    ax.step(step_t, step_ref, where="post", color="0.55", lw=1.5, label="memorised level (ref)")
-    ax.step(step_t, step_ref - neg, where="post", color=off_c, ls="--", lw=1, label="OFF level (ref − θ_off)")
-    ax.plot(t_ms, log, color="k", lw=1.2, marker=".", ms=3, label="log intensity (frames)")
-    lo = min(float(log.min()), float((ref - neg).min()))
-    hi = max(float(log.max()), float((ref + pos).max()))
-    span = max(hi - lo, 1e-6)
-    row = 0.09 * span
-    ax.vlines(t_ms, lo - 0.4 * row, lo - 0.1 * row, color="0.6", lw=0.6)
-    ax.text(t_ms[-1], lo - 0.25 * row, "  frames", va="center", fontsize=8, color="0.4")
-    rows = [("events (interpolated)", ev_t)] + [(name, np.asarray(ts, np.float64) / 1000.0) for name, ts in stamps.items()]
-    for r, (name, ts) in enumerate(rows):
-        y0 = lo - (r + 1.5) * row
-        for sign, colour in ((1, on_c), (-1, off_c)):
-            sel = ev_p == sign
-            ax.vlines(ts[sel], y0 - 0.35 * row, y0 + 0.35 * row, color=colour, lw=1.2)
-        ax.text(t_ms[-1], y0, "  " + name, va="center", fontsize=8)
-    ax.set_ylim(lo - (len(rows) + 1.2) * row, hi + 0.1 * span)
-    ax.set_xlim(t_ms[0], t_ms[-1])
-    ax.set_xlabel("time (ms)")
-    ax.set_ylabel("log intensity")
-    ax.legend(loc="best", fontsize=8, framealpha=0.8)
-    if title:
-        ax.set_title(title)
-    fig.tight_layout()
-    return fig
-
 
 # ----------------------------------------------------------------------------- 3-D: heights, normals, point clouds
 
@@ -795,7 +543,7 @@ def draw_height_map(height_m, vmax_m=None, cmap: str = "turbo") -> np.ndarray:
     """Colour a height map (metres above the table); missing heights (NaN) are black.
 
     height_m: (H, W) float, metres above the table plane (e.g.
-    :func:`course_lib.ransac_view.height_above_plane`), NaN where unknown.
+    :func:`course_lib.views.ransac.height_above_plane`), NaN where unknown.
     Unlike :func:`depth_to_rgb`, 0.0 is a real value here (the table itself),
     drawn at the low end of the colour map.  vmax_m: the height at the top of
     the colour map (default: the largest valid height, at least 1 cm).
@@ -847,181 +595,21 @@ def normals_to_rgb(normals) -> np.ndarray:
     return out
 
 
-def _cloud_points(points, colors, stride: int, max_points: int) -> tuple[np.ndarray, np.ndarray | None]:
-    """The (M, 3) valid points to draw and their (M, 3) colours in [0, 1] (or None)."""
-    pts = np.asarray(points, dtype=np.float64)
-    if pts.ndim not in (2, 3) or pts.shape[-1] != 3:
-        raise ValueError(f"points: expected an (N, 3) array or an (H, W, 3) point map, got shape {np.shape(points)}")
-    if isinstance(stride, bool) or int(stride) != stride or stride < 1:
-        raise ValueError(f"stride: expected a positive integer, got {stride!r}")
-    if isinstance(max_points, bool) or int(max_points) != max_points or max_points < 1:
-        raise ValueError(f"max_points: expected a positive integer, got {max_points!r}")
-    col = None
-    if colors is not None:
-        c = np.asarray(colors)
-        if c.shape != pts.shape:
-            raise ValueError(f"colors: expected shape {pts.shape} (one RGB triple per point), got {c.shape}")
-        if c.dtype == np.uint8:
-            col = c.astype(np.float64) / 255.0
-        else:
-            col = c.astype(np.float64)
-            if not np.all(np.isfinite(col)) or col.min() < 0 or col.max() > 1:
-                raise ValueError("colors: expected uint8 RGB, or floats in [0, 1]")
-    s = int(stride)
-    if pts.ndim == 3:  # a point map: every stride-th row and column
-        pts = pts[::s, ::s].reshape(-1, 3)
-        col = None if col is None else col[::s, ::s].reshape(-1, 3)
-    else:
-        pts, col = pts[::s], (None if col is None else col[::s])
-    keep = np.all(np.isfinite(pts), axis=1)
-    pts, col = pts[keep], (None if col is None else col[keep])
-    if len(pts) > max_points:  # evenly thinned: deterministic, and the picture keeps its coverage
-        idx = np.round(np.linspace(0, len(pts) - 1, int(max_points))).astype(np.int64)
-        pts, col = pts[idx], (None if col is None else col[idx])
-    return pts, col
+# ----------------------------------------------------------------------------- names that moved to a view
+
+_MOVED = {
+    "ENCODING_KINDS": "course_lib.views.events",
+    "encoding_to_rgb": "course_lib.views.events",
+    "draw_event_rate": "course_lib.views.dvs",
+    "pixel_trace_figure": "course_lib.views.dvs",
+    "draw_point_cloud": "course_lib.views.ransac",
+}
 
 
-def _plane_patch(plane, pts: np.ndarray) -> np.ndarray:
-    """(4, 3) corners of a square on ``plane`` around the projection of ``pts`` (the points' extent)."""
-    p = np.asarray(plane, dtype=np.float64).reshape(-1)
-    if p.shape != (4,) or not np.all(np.isfinite(p)) or not np.linalg.norm(p[:3]) > 0:
-        raise ValueError(f"plane: expected a finite [a, b, c, d] with a non-zero normal, got {plane!r}")
-    p = p / np.linalg.norm(p[:3])
-    n = p[:3]
-    centre = pts.mean(axis=0) if len(pts) else -p[3] * n
-    centre = centre - (centre @ n + p[3]) * n  # onto the plane
-    # an in-plane basis: u along the camera X axis as far as the plane allows
-    helper = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    u = helper - (helper @ n) * n
-    u /= np.linalg.norm(u)
-    v = np.cross(n, u)
-    if len(pts):
-        rel = pts - centre
-        half_u, half_v = float(np.abs(rel @ u).max()), float(np.abs(rel @ v).max())
-    else:
-        half_u = half_v = 0.1
-    half_u, half_v = max(half_u, 1e-3), max(half_v, 1e-3)
-    return np.array([centre + su * half_u * u + sv * half_v * v for su, sv in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
+def __getattr__(name: str):
+    """The drawing of a single notebook, at its old name here (loaded on first use: views import viz)."""
+    if name in _MOVED:
+        import importlib
 
-
-def _pose_arrows(poses, arrow_m: float) -> tuple[np.ndarray, list[np.ndarray]]:
-    """(K, 2, 3) approach arrows (start, vector) ending at each pose's position, and each pose's jaw segment."""
-    arrows, jaws = [], []
-    for i, pose in enumerate(poses):
-        try:
-            pos = np.asarray(pose.position, dtype=np.float64).reshape(3)
-            app = np.asarray(pose.approach, dtype=np.float64).reshape(3)
-        except (AttributeError, ValueError, TypeError):
-            raise ValueError(f"poses[{i}]: expected an object with (3,) .position and .approach "
-                             "(a segmentation.GraspPose)") from None
-        if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(app)) and np.linalg.norm(app) > 0):
-            raise ValueError(f"poses[{i}]: position and approach must be finite, approach non-zero")
-        app = app / np.linalg.norm(app)
-        arrows.append([pos - arrow_m * app, arrow_m * app])
-        closing, opening = getattr(pose, "closing", None), getattr(pose, "opening_m", None)
-        if closing is not None and opening is not None:
-            c = np.asarray(closing, dtype=np.float64).reshape(3)
-            jaws.append(np.array([pos - 0.5 * float(opening) * c, pos + 0.5 * float(opening) * c]))
-    return np.asarray(arrows, dtype=np.float64).reshape(-1, 2, 3), jaws
-
-
-def draw_point_cloud(points, colors=None, ax=None, plane=None, poses=None, arrows=None, stride: int = 4,
-                     max_points: int = 20_000, arrow_m: float = 0.08, elev: float = 30.0, azim: float = -60.0,
-                     figsize=(7.0, 6.0), title: str | None = None, point_size: float = 3.0):
-    """A 3-D view of a point cloud with a fitted plane and grasp approach arrows (matplotlib); returns the Figure.
-
-    points: (N, 3) float metres, or an (H, W, 3) point map from
-    :func:`course_lib.segmentation.backproject`, in the camera frame (X right,
-    Y down, Z forward); points with a NaN are skipped.  colors: the points'
-    colours, the same leading shape: uint8 RGB (e.g. the sample's ``rgb``)
-    or floats in [0, 1]; None colours the points by depth.  stride: every
-    stride-th row and column of a point map (every stride-th point of an
-    (N, 3) array) is drawn; then at most ``max_points``, evenly thinned, so a
-    full image stays quick to draw.
-
-    plane: ``[a, b, c, d]`` (a X + b Y + c Z + d = 0), drawn as a
-    translucent square patch spanning the drawn points.  poses: grasp poses
-    (anything with ``.position`` and ``.approach``, (3,) metres and a
-    direction, e.g. :class:`course_lib.segmentation.GraspPose`); each is an
-    arrow ``arrow_m`` long that ends at the grasp point, pointing along the
-    approach, plus the closing axis (``.closing``, ``.opening_m``) as a
-    black segment where the pose has them.  arrows: more arrows, an (K, 2, 3)
-    array of (start, vector) in metres.
-
-    The axes show camera coordinates in metres, with the Y and Z axes
-    reversed, so that for a camera looking down on a table the table is
-    horizontal and objects stand up from it (up is toward the camera).  The
-    vertical axis is stretched to at least 30 % of the widest, so heights of
-    a few centimetres stay visible.  elev, azim: the view angles (degrees),
-    as ``Axes3D.view_init``.  ax: a 3-D axes to draw into (``projection='3d'``);
-    None makes a new figure of ``figsize`` inches.  title: the axes' title.
-    point_size: the marker area (points^2).  The plane, the points and the
-    arrows are drawn in that order, each over the one before (not sorted by
-    depth, which would hide the points under the plane's patch).
-
-    >>> rng = np.random.default_rng(0)
-    >>> pts = np.c_[rng.uniform(-0.2, 0.2, (500, 2)), np.full(500, 0.7)]
-    >>> fig = draw_point_cloud(pts, plane=[0, 0, -1, 0.7], arrows=[[[0, 0, 0.6], [0, 0, 0.1]]])
-    >>> fig.axes[0].name
-    '3d'
-    """
-    import matplotlib.pyplot as plt
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
-
-    pts, col = _cloud_points(points, colors, stride, max_points)
-    arrow_m = float(arrow_m)
-    if not np.isfinite(arrow_m) or arrow_m <= 0:
-        raise ValueError(f"arrow_m: expected a positive length in metres, got {arrow_m!r}")
-    extra = np.zeros((0, 2, 3))
-    if arrows is not None:
-        extra = np.asarray(arrows, dtype=np.float64)
-        if extra.ndim != 3 or extra.shape[1:] != (2, 3) or not np.all(np.isfinite(extra)):
-            raise ValueError(f"arrows: expected a finite (K, 2, 3) array of (start, vector), got shape {extra.shape}")
-    pose_arrows, jaws = _pose_arrows(poses, arrow_m) if poses is not None else (np.zeros((0, 2, 3)), [])
-    all_arrows = np.concatenate([pose_arrows, extra])
-    if ax is None:
-        fig = plt.figure(figsize=figsize)
-        ax = fig.add_subplot(projection="3d")
-    elif getattr(ax, "name", None) != "3d":
-        raise ValueError("ax: expected a 3-D axes (fig.add_subplot(projection='3d'))")
-    else:
-        fig = ax.figure
-    # draw in a fixed order (plane, points, arrows) rather than by mplot3d's depth sorting, which
-    # puts a plane patch in front of the points lying on it
-    ax.computed_zorder = False
-
-    if plane is not None:
-        patch = Poly3DCollection([_plane_patch(plane, pts)], alpha=0.2, facecolor=(0.2, 0.5, 1.0),
-                                 edgecolor=(0.1, 0.3, 0.8), zorder=1)
-        ax.add_collection3d(patch)
-    if len(pts):
-        if col is None:
-            ax.scatter(pts[:, 0], pts[:, 1], pts[:, 2], c=pts[:, 2], cmap="viridis_r", s=point_size, linewidths=0,
-                       depthshade=False, zorder=2)
-        else:
-            ax.scatter(pts[:, 0], pts[:, 1], pts[:, 2], c=col, s=point_size, linewidths=0, depthshade=False, zorder=2)
-    if len(all_arrows):
-        s, v = all_arrows[:, 0], all_arrows[:, 1]
-        ax.quiver(s[:, 0], s[:, 1], s[:, 2], v[:, 0], v[:, 1], v[:, 2], color=(0.85, 0.1, 0.1), linewidth=2,
-                  arrow_length_ratio=0.25, zorder=3)
-    for seg in jaws:
-        ax.plot(seg[:, 0], seg[:, 1], seg[:, 2], color="k", linewidth=2.5, zorder=4)
-
-    # limits from everything drawn; then Y and Z reversed (up = toward the camera)
-    every = [pts] + [all_arrows[:, 0], all_arrows[:, 0] + all_arrows[:, 1]] + jaws
-    every = np.concatenate([e.reshape(-1, 3) for e in every if np.size(e)]) if any(np.size(e) for e in every) \
-        else np.zeros((1, 3))
-    lo, hi = every.min(axis=0), every.max(axis=0)
-    span = np.maximum(hi - lo, 1e-3)
-    pad = 0.02 * span
-    ax.set_xlim(lo[0] - pad[0], hi[0] + pad[0])
-    ax.set_ylim(hi[1] + pad[1], lo[1] - pad[1])
-    ax.set_zlim(hi[2] + pad[2], lo[2] - pad[2])
-    ax.set_box_aspect((span[0], span[1], max(span[2], 0.3 * max(span[0], span[1]))))
-    ax.set_xlabel("X (m)")
-    ax.set_ylabel("Y (m)")
-    ax.set_zlabel("Z, depth (m)")
-    ax.view_init(elev=float(elev), azim=float(azim))
-    if title:
-        ax.set_title(title)
-    return fig
+        return getattr(importlib.import_module(_MOVED[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

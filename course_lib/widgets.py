@@ -1,9 +1,15 @@
-"""Interactive apps for the notebooks: thin ipywidgets shells over pure functions.
+"""Interactive apps for the notebooks: thin ipywidgets shells over the pure views.
 
-The rule (DESIGN.md): a widget callback makes ONE call into a pure
-``course_lib`` function and sets an ``ipywidgets.Image`` or ``HTML`` value.
-So everything a widget shows can be tested by setting a control's ``.value``
-and reading ``.image.value`` (PNG bytes) or ``.report.value`` (HTML).
+The rule (DESIGN.md): a widget callback makes ONE call into a view of
+:mod:`course_lib.views` and sets an ``ipywidgets.Image`` or ``HTML`` value;
+the factory functions check their arguments there too (each view has an
+``explorer_settings``-style function).  So everything a widget shows can be
+tested by setting a control's ``.value`` and reading ``.image.value`` (PNG
+bytes) or ``.report.value`` (HTML); the numbers behind a report come from
+the library through a property (``MetricExplorer.prediction``,
+``DVSExplorer.events``, ``RansacExplorer.fit``, ...), never by parsing the HTML.
+The module is over 500 lines because it holds the six explorers, each a
+control panel with its docstring and nothing else.
 """
 
 from __future__ import annotations
@@ -11,15 +17,19 @@ from __future__ import annotations
 import ipywidgets as W
 import numpy as np
 
-from course_lib import event_view, ransac_view
-from course_lib.events import check_events
-from course_lib.eventtypes import as_events
-from course_lib.grasp import as_grasps, normalize_angle
-from course_lib.metric_view import metric_view
+from course_lib.views import dvs as dvs_views
+from course_lib.views import events as event_views
+from course_lib.views import ransac as ransac_views
+from course_lib.views.metric import explorer_start, metric_view
+from course_lib.views.ransac import RANSAC_ITERATION_STEPS
 
 __all__ = ["MetricExplorer", "metric_explorer", "DVSExplorer", "dvs_explorer", "EventWindowExplorer",
            "event_window_explorer", "RansacExplorer", "ransac_explorer", "RANSAC_ITERATION_STEPS",
            "WhiteningExplorer", "whitening_explorer", "HeatmapExplorer", "heatmap_explorer", "HEATMAP_ANGLES_DEG"]
+
+#: Image and controls side by side where the page is wide enough, the controls below the image where not
+#: (so no slider or readout is cut off).
+_WRAP = W.Layout(flex_flow="row wrap")
 
 
 class MetricExplorer(W.VBox):
@@ -30,7 +40,7 @@ class MetricExplorer(W.VBox):
     size, pixels).  Outputs: ``.image`` (an ``ipywidgets.Image`` with the gts in
     green and the prediction in red/blue) and ``.report`` (an
     ``ipywidgets.HTML`` with IoU, angle difference and PASS/FAIL).  Each
-    slider change calls :func:`course_lib.metric_view.metric_view` once.
+    slider change calls :func:`course_lib.views.metric.metric_view` once.
 
     Build it with :func:`metric_explorer`.
     """
@@ -73,7 +83,8 @@ def metric_explorer(sample: dict, gt_index: int = 0, offset=(3.0, 2.0, 5.0)) -> 
     sample: a sample dict with ``rgb`` ((H, W, 3) uint8) and ``grasps``
     ((M, 5) ground truth, M >= 1).  gt_index: the gt the prediction starts
     from.  offset: (dx px, dy px, dtheta degrees) added to that gt, so the
-    starting prediction is near it (and usually passes).
+    starting prediction is near it (and usually passes); see
+    :func:`course_lib.views.metric.explorer_start`.
 
     Returns a :class:`MetricExplorer` (an ``ipywidgets.VBox``); display it in a
     notebook, or set ``.x.value`` etc. and read ``.report.value``.
@@ -86,25 +97,7 @@ def metric_explorer(sample: dict, gt_index: int = 0, offset=(3.0, 2.0, 5.0)) -> 
     >>> "FAIL" in app.report.value
     True
     """
-    if not isinstance(sample, dict) or "rgb" not in sample or "grasps" not in sample:
-        raise ValueError("sample: expected a sample dict with 'rgb' and 'grasps'")
-    rgb = np.asarray(sample["rgb"])
-    if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3:
-        raise ValueError(f"sample: 'rgb' must be (H, W, 3) uint8, got {rgb.dtype} {rgb.shape}")
-    gts = as_grasps(sample["grasps"], "sample['grasps']")[:, :5]
-    if gts.shape[0] == 0:
-        raise ValueError("sample: 'grasps' is empty; the explorer needs at least one ground-truth grasp")
-    if int(gt_index) != gt_index or not 0 <= gt_index < gts.shape[0]:
-        raise ValueError(f"gt_index: expected an integer in [0, {gts.shape[0]}), got {gt_index!r}")
-    off = np.asarray(offset, dtype=np.float64)
-    if off.shape != (3,) or not np.all(np.isfinite(off)):
-        raise ValueError(f"offset: expected (dx_px, dy_px, dtheta_deg), got {offset!r}")
-    start = gts[int(gt_index)].copy()
-    hgt, wid = rgb.shape[:2]
-    start[0] = np.clip(start[0] + off[0], 0.0, wid)
-    start[1] = np.clip(start[1] + off[1], 0.0, hgt)
-    start[4] = normalize_angle(start[4] + np.radians(off[2]))
-    return MetricExplorer(rgb, gts, start)
+    return MetricExplorer(*explorer_start(sample, gt_index, offset))
 
 
 # ----------------------------------------------------------------------------- the DVS emulator
@@ -121,8 +114,9 @@ class DVSExplorer(W.VBox):
     Outputs: ``.image`` (``ipywidgets.Image``: the last window's events beside
     the events per ms) and ``.report`` (``ipywidgets.HTML``: event count,
     ON/OFF ratio, events per pixel per second).  Every change calls
-    :func:`course_lib.event_view.dvs_view` once, with a fresh emulator.
-    The sliders update when released (``continuous_update=False``).
+    :func:`course_lib.views.dvs.dvs_view` once, with a fresh emulator; the
+    events it showed are ``.events``.  The sliders update when released
+    (``continuous_update=False``).
 
     Build it with :func:`dvs_explorer`.
     """
@@ -167,8 +161,13 @@ class DVSExplorer(W.VBox):
                 "leak_rate_hz": float(self.leak.value), "shot_noise_rate_hz": float(self.shot_noise.value),
                 "refractory_us": int(self.refractory.value), "seed": self._seed}
 
+    @property
+    def events(self) -> np.ndarray:
+        """The events the explorer shows now (``views.dvs.dvs_events`` with the controls' parameters)."""
+        return dvs_views.dvs_events(self._frames, self._t_us, self.params, light=self.light.value)
+
     def _update(self, change=None) -> None:
-        self.image.value, self.report.value = event_view.dvs_view(
+        self.image.value, self.report.value = dvs_views.dvs_view(
             self._frames, self._t_us, self.params, light=self.light.value, window_us=self._window_us)
 
 
@@ -177,7 +176,7 @@ def dvs_explorer(frames, t_us, window_ms: float | None = None, seed: int = 0, li
     """An explorer of the DVS emulator's parameters on a short sequence.
 
     frames: (T, H, W) linear luminance (DN, 0..255) of a lit scene, then its
-    'dark' condition is :func:`course_lib.event_view.light_and_dark`'s; or a
+    'dark' condition is :func:`course_lib.views.dvs.light_and_dark`'s; or a
     dict ``{'light': ..., 'dark': ...}`` of two renders of the same scene
     (either key may be missing; the toggle offers those present).  Keep it
     short (tens of ms at 1 kHz): the emulator runs on every change.
@@ -187,34 +186,14 @@ def dvs_explorer(frames, t_us, window_ms: float | None = None, seed: int = 0, li
     condition shown first.  start: starting parameters, any of
     ``pos_thres`` (the threshold slider), ``sigma_thres``, ``cutoff_hz``,
     ``leak_rate_hz``, ``shot_noise_rate_hz``, ``refractory_us``; by default
-    the ``DVSEmulator`` defaults (0.2, 0.03, then all off).
+    the ``DVSEmulator`` defaults (0.2, 0.03, then all off).  The arguments
+    are checked by :func:`course_lib.views.dvs.explorer_settings`.
 
     Returns a :class:`DVSExplorer` (an ``ipywidgets.VBox``): display it, or
-    set ``.threshold.value`` etc. and read ``.report.value``.
+    set ``.threshold.value`` etc. and read ``.report.value`` or ``.events``.
     """
-    if isinstance(frames, dict):
-        conditions = {k: np.asarray(v) for k, v in frames.items() if k in ("light", "dark")}
-        if not conditions or len(conditions) != len(frames):
-            raise ValueError(f"frames: expected a dict with keys 'light' and/or 'dark', got {sorted(frames)}")
-    else:
-        conditions = event_view.light_and_dark(frames)
-    shapes = {v.shape for v in conditions.values()}
-    t = np.asarray(t_us)
-    if len(shapes) != 1 or len(next(iter(shapes))) != 3:
-        raise ValueError(f"frames: expected (T, H, W) frames, the same shape in every condition, got {shapes}")
-    if t.shape != (next(iter(shapes))[0],) or not np.issubdtype(t.dtype, np.integer) or t.size < 2:
-        raise ValueError(f"t_us: expected one integer time (µs) per frame, at least 2, got shape {t.shape}")
-    if light not in conditions:
-        raise ValueError(f"light: expected one of {sorted(conditions)}, got {light!r}")
-    defaults = {"pos_thres": 0.2, "sigma_thres": 0.03, "cutoff_hz": 0.0, "leak_rate_hz": 0.0,
-                "shot_noise_rate_hz": 0.0, "refractory_us": 0}
-    unknown = sorted(set(start) - set(defaults))
-    if unknown:
-        raise ValueError(f"start: unknown parameters {unknown}; expected some of {sorted(defaults)}")
-    window_us = None if window_ms is None else int(round(float(window_ms) * 1000))
-    if window_us is not None and window_us < 1:
-        raise ValueError(f"window_ms: expected a positive number of milliseconds, got {window_ms!r}")
-    return DVSExplorer(conditions, t, {**defaults, **start}, window_us, int(seed), light)
+    s = dvs_views.explorer_settings(frames, t_us, window_ms, seed, light, start)
+    return DVSExplorer(s["conditions"], s["t_us"], s["start"], s["window_us"], s["seed"], s["light"])
 
 
 # ----------------------------------------------------------------------------- event windows and encodings
@@ -228,8 +207,9 @@ class EventWindowExplorer(W.VBox):
     ``ipywidgets.Play`` linked to ``.t_end``, to run through the stream) and
     ``.encoding`` (frequency, count, time surface or voxel grid).  Outputs:
     ``.image`` (``ipywidgets.Image``) and ``.report`` (``ipywidgets.HTML``:
-    the window and its number of events).  Every change calls
-    :func:`course_lib.event_view.encoding_view` once.
+    the window and its number of events; the number itself is
+    ``.n_events``).  Every change calls
+    :func:`course_lib.views.events.encoding_view` once.
 
     Build it with :func:`event_window_explorer`.
     """
@@ -266,8 +246,14 @@ class EventWindowExplorer(W.VBox):
         """The window length in whole microseconds (at least 1)."""
         return max(1, int(round(self.window.value * 1000)))
 
+    @property
+    def n_events(self) -> int:
+        """The number of events in the window shown, ``[t_end - window, t_end)``."""
+        t0, t1 = event_views.window_bounds(int(self.t_end.value), self.window_us)
+        return int(np.searchsorted(self._ev["t"], t1, side="left") - np.searchsorted(self._ev["t"], t0, side="left"))
+
     def _update(self, change=None) -> None:
-        self.image.value, self.report.value = event_view.encoding_view(
+        self.image.value, self.report.value = event_views.encoding_view(
             self._ev, self._sensor_size, int(self.t_end.value), self.window_us, self.encoding.value,
             n_bins=self._n_bins)
 
@@ -279,42 +265,28 @@ def event_window_explorer(ev, sensor_size, window_ms: float = 10.0, t_end_us=Non
     ev: an ``EVENT_DTYPE`` stream (sorted; checked here once).  sensor_size:
     (H, W).  window_ms: the starting window length.  t_end_us: the starting
     window end (default: one µs after the last event, so the window holds
-    it).  encoding: the starting encoding, one of ``event_view.ENCODINGS``.
+    it).  encoding: the starting encoding, one of ``views.events.ENCODINGS``.
     n_bins: the voxel grid's bins.  The end-time slider runs from the first
     event's time (an empty window: windows are half-open, ``[t_end - window,
-    t_end)``) to one µs past the last event.
+    t_end)``) to one µs past the last event.  The arguments are checked by
+    :func:`course_lib.views.events.window_explorer_settings`.
 
     Returns an :class:`EventWindowExplorer` (an ``ipywidgets.VBox``).
 
     >>> from course_lib.eventtypes import EVENT_DTYPE
     >>> ev = np.array([(1000, 1, 1, 1), (2000, 2, 1, -1)], dtype=EVENT_DTYPE)
     >>> app = event_window_explorer(ev, (4, 4), window_ms=5.0)
-    >>> 'class="n-events">2<' in app.report.value
-    True
+    >>> app.n_events, 'class="n-events">2<' in app.report.value
+    (2, True)
     >>> app.t_end.value = app.t_end.min
-    >>> 'class="n-events">0<' in app.report.value
-    True
+    >>> app.n_events
+    0
     """
-    arr = check_events(as_events(ev, "ev"), sensor_size, name="ev")  # also checks sensor_size is (H, W)
-    hw = (int(sensor_size[0]), int(sensor_size[1]))
-    if encoding not in event_view.ENCODINGS:
-        raise ValueError(f"encoding: expected one of {list(event_view.ENCODINGS)}, got {encoding!r}")
-    if not (np.isfinite(window_ms) and window_ms >= 0.1):
-        raise ValueError(f"window_ms: expected at least 0.1 ms, got {window_ms!r}")
-    if int(n_bins) != n_bins or n_bins < 1:
-        raise ValueError(f"n_bins: expected a positive integer, got {n_bins!r}")
-    if t_end_us is None:
-        t_end_us = int(arr["t"][-1]) + 1 if arr.size else 0
-    elif int(t_end_us) != t_end_us:
-        raise ValueError(f"t_end_us: expected whole microseconds, got {t_end_us!r}")
-    return EventWindowExplorer(arr, hw, float(window_ms), int(t_end_us), encoding, int(n_bins))
+    s = event_views.window_explorer_settings(ev, sensor_size, window_ms, t_end_us, encoding, n_bins)
+    return EventWindowExplorer(s["ev"], s["sensor_size"], s["window_ms"], s["t_end_us"], s["encoding"], s["n_bins"])
 
 
 # ----------------------------------------------------------------------------- RANSAC
-
-
-#: The iteration caps the RANSAC explorer offers (a log-spaced selection slider).
-RANSAC_ITERATION_STEPS = (1, 2, 3, 5, 10, 20, 50, 100, 200, 500, 1000)
 
 
 class RansacExplorer(W.VBox):
@@ -322,12 +294,14 @@ class RansacExplorer(W.VBox):
 
     Controls: ``.threshold`` (the inlier distance, mm), ``.iterations``
     (the most hypotheses to draw, one of ``RANSAC_ITERATION_STEPS``; the
-    stopping rule usually stops sooner) and ``.seed``.  Outputs: ``.image``
-    (``ipywidgets.Image``: the inliers tinted over the image) and
-    ``.report`` (``ipywidgets.HTML``: hypotheses drawn, inlier count and
-    fraction, the normal, the angle to the true table; see
-    :func:`course_lib.ransac_view.ransac_view`).  Every change makes one
-    call into ``ransac_view``.  The sliders update when released.
+    stopping rule usually stops sooner) and ``.seed``, each with its value
+    shown beside it.  Outputs: ``.image`` (``ipywidgets.Image``: the inliers
+    tinted over the image) and ``.report`` (``ipywidgets.HTML``: hypotheses
+    drawn, inlier count and fraction, the normal, the angle to the true
+    table; see :func:`course_lib.views.ransac.ransac_view`); ``.fit`` gives
+    the same numbers as a dict (``views.ransac.fit_table_plane``).  Every
+    change makes one call into ``ransac_view``.  The sliders update when
+    released.
 
     Build it with :func:`ransac_explorer`.
     """
@@ -336,14 +310,15 @@ class RansacExplorer(W.VBox):
         self._sample = sample
         self._probability = probability
         style = {"description_width": "110px"}
-        layout = W.Layout(width="420px")
+        layout = W.Layout(width="420px", min_width="420px")
         self.threshold = W.FloatSlider(value=threshold_mm, min=0.5, max=50.0, step=0.5, description="threshold (mm)",
-                                       style=style, layout=layout, continuous_update=False, readout_format=".1f")
+                                       style=style, layout=layout, continuous_update=False, readout=True,
+                                       readout_format=".1f")
         self.iterations = W.SelectionSlider(options=list(RANSAC_ITERATION_STEPS), value=iterations,
                                             description="max iterations", style=style, layout=layout,
-                                            continuous_update=False)
+                                            continuous_update=False, readout=True)
         self.seed = W.IntSlider(value=seed, min=0, max=max(50, seed), step=1, description="seed", style=style,
-                                layout=layout, continuous_update=False)
+                                layout=layout, continuous_update=False, readout=True)
         wid = np.asarray(sample["rgb"]).shape[1]
         self.image = W.Image(format="png", layout=W.Layout(max_width="100%"))
         if wid < 480:
@@ -351,7 +326,8 @@ class RansacExplorer(W.VBox):
         self.report = W.HTML()
         for c in (self.threshold, self.iterations, self.seed):
             c.observe(self._update, names="value")
-        super().__init__([W.HBox([self.image, W.VBox([self.threshold, self.iterations, self.seed, self.report])])])
+        controls = W.VBox([self.threshold, self.iterations, self.seed, self.report])
+        super().__init__([W.HBox([self.image, controls], layout=_WRAP)])
         self._update()
 
     @property
@@ -359,10 +335,19 @@ class RansacExplorer(W.VBox):
         """The threshold slider in metres."""
         return float(self.threshold.value) / 1000.0
 
+    @property
+    def settings(self) -> dict:
+        """The ``fit_plane_ransac`` arguments the controls describe."""
+        return {"threshold_m": self.threshold_m, "iterations": int(self.iterations.value),
+                "seed": int(self.seed.value), "probability": self._probability}
+
+    @property
+    def fit(self) -> dict:
+        """The fit the explorer shows, as numbers: ``views.ransac.fit_table_plane`` with the controls' settings."""
+        return ransac_views.fit_table_plane(self._sample, **self.settings)
+
     def _update(self, change=None) -> None:
-        self.image.value, self.report.value = ransac_view.ransac_view(
-            self._sample, threshold_m=self.threshold_m, iterations=int(self.iterations.value),
-            seed=int(self.seed.value), probability=self._probability)
+        self.image.value, self.report.value = ransac_views.ransac_view(self._sample, **self.settings)
 
 
 def ransac_explorer(sample: dict, threshold_mm: float = 10.0, iterations: int = 1000, seed: int = 0,
@@ -375,39 +360,25 @@ def ransac_explorer(sample: dict, threshold_mm: float = 10.0, iterations: int = 
     inlier distance, in [0.5, 50] mm.  iterations: the starting cap, one of
     ``RANSAC_ITERATION_STEPS``.  seed: the starting seed (a non-negative
     int).  probability: the stopping rule's success probability (fixed).
+    The arguments are checked by :func:`course_lib.views.ransac.explorer_settings`.
 
     Returns a :class:`RansacExplorer` (an ``ipywidgets.VBox``): display it,
-    or set ``.threshold.value`` etc. and read ``.report.value``.
+    or set ``.threshold.value`` etc. and read ``.fit`` or ``.report.value``.
 
     >>> from course_lib.datasets.synthetic import render_scene
     >>> app = ransac_explorer(render_scene(0))
     >>> 'class="threshold">10.0 mm<' in app.report.value
     True
     >>> app.iterations.value = 1
-    >>> 'class="iterations">1 (at most 1)<' in app.report.value
-    True
+    >>> app.fit["iterations"], 'class="iterations">1 (at most 1)<' in app.report.value
+    (1, True)
     """
-    if not isinstance(sample, dict) or any(k not in sample for k in ("rgb", "depth", "K")):
-        raise ValueError("sample: expected a sample dict with 'rgb', 'depth' and 'K'")
-    rgb = np.asarray(sample["rgb"])
-    if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3:
-        raise ValueError(f"sample: 'rgb' must be (H, W, 3) uint8, got {rgb.dtype} {rgb.shape}")
-    if np.shape(sample["depth"]) != rgb.shape[:2]:
-        raise ValueError(f"sample: 'depth' must be (H, W) = {rgb.shape[:2]}, got {np.shape(sample['depth'])}")
-    if not (np.isfinite(threshold_mm) and 0.5 <= threshold_mm <= 50.0):
-        raise ValueError(f"threshold_mm: expected a distance in [0.5, 50] mm, got {threshold_mm!r}")
-    if iterations not in RANSAC_ITERATION_STEPS:
-        raise ValueError(f"iterations: expected one of {list(RANSAC_ITERATION_STEPS)}, got {iterations!r}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed: expected a non-negative integer, got {seed!r}")
-    probability = float(probability)
-    if not 0 < probability < 1:
-        raise ValueError(f"probability: expected a number in (0, 1), got {probability!r}")
-    return RansacExplorer(sample, float(threshold_mm), int(iterations), int(seed), probability)
+    s = ransac_views.explorer_settings(sample, threshold_mm, iterations, seed, probability)
+    return RansacExplorer(s["sample"], s["threshold_mm"], s["iterations"], s["seed"], s["probability"])
 
 
 # ----------------------------------------------------------------------------- the Lenz detector (notebook 05)
-# course_lib.lenz.views imports torch (the SSAE); it is imported inside these functions, so that
+# course_lib.views.lenz imports torch (the SSAE); it is imported inside these functions, so that
 # `import course_lib.widgets` stays quick for the notebooks that do not need it.
 
 
@@ -419,14 +390,15 @@ class WhiteningExplorer(W.VBox):
     grasps).  Outputs: ``.image`` (``ipywidgets.Image``: the scene, a close-up
     of the rectangle and the patch per channel, raw and whitened) and
     ``.report`` (``ipywidgets.HTML``: per channel the visible fraction and
-    the scale factor 1/max(f, 0.6), in ``class="scale-<i>"``).  Every change
-    makes one call into :func:`course_lib.lenz.views.whitening_view`.
+    the scale factor 1/max(f, 0.6), in ``class="scale-<i>"``); ``.scale_factors``
+    gives the factors as numbers.  Every change makes one call into
+    :func:`course_lib.views.lenz.whitening_view`.
 
     Build it with :func:`whitening_explorer`.
     """
 
     def __init__(self, sample: dict, stats, grasps: np.ndarray, grasp_index: int, mask_scaling: bool, channels):
-        from course_lib.lenz.views import grasp_channels
+        from course_lib.views.lenz import grasp_channels
 
         self._sample = sample
         self._stats = stats
@@ -444,8 +416,16 @@ class WhiteningExplorer(W.VBox):
         super().__init__([W.HBox([self.mask_scaling, self.grasp]), self.image, self.report])
         self._update()
 
+    @property
+    def scale_factors(self) -> np.ndarray:
+        """(C,) the factor each channel's visible entries get now: ``views.lenz.mask_scale_factors``, or 1 when off."""
+        from course_lib.views.lenz import grasp_scale_factors
+
+        return grasp_scale_factors(self._sample, self._grasps[int(self.grasp.value)], self._stats,
+                                   bool(self.mask_scaling.value), channels=self._channels)
+
     def _update(self, change=None) -> None:
-        from course_lib.lenz.views import whitening_view
+        from course_lib.views.lenz import whitening_view
 
         self.image.value, self.report.value = whitening_view(
             self._sample, self._grasps[int(self.grasp.value)], self._stats, bool(self.mask_scaling.value),
@@ -460,39 +440,29 @@ def whitening_explorer(sample: dict, stats, grasp_index: int = 0, mask_scaling: 
     M >= 1).  stats: fitted ``WhiteningStats`` (``fit_whitening``, or a
     detector's ``.whitening``).  grasp_index: the grasp shown first.
     mask_scaling: the toggle's first state.  channels: the sample's
-    ``views.grasp_channels(sample, stats.kind)``, if already computed.
+    ``views.lenz.grasp_channels(sample, stats.kind)``, if already computed.
+    The arguments are checked by
+    :func:`course_lib.views.lenz.whitening_explorer_settings`.
 
     Returns a :class:`WhiteningExplorer` (an ``ipywidgets.VBox``): display it,
     or set ``.mask_scaling.value`` / ``.grasp.value`` and read ``.report.value``.
 
     >>> from course_lib.datasets.synthetic import render_scene
     >>> from course_lib.lenz.patches import extract_patches
-    >>> from course_lib.lenz.views import grasp_channels
+    >>> from course_lib.views.lenz import grasp_channels
     >>> from course_lib.lenz.whitening import fit_whitening
     >>> s = render_scene(0)
     >>> ch, ok = grasp_channels(s)
     >>> stats = fit_whitening(*extract_patches(ch, s["grasps"], 24, valid=ok))
     >>> app = whitening_explorer(s, stats, channels=(ch, ok))
     >>> app.mask_scaling.value = False
-    >>> 'class="scale-0">1.000<' in app.report.value
-    True
+    >>> app.scale_factors.tolist() == [1.0] * 7, 'class="scale-0">1.000<' in app.report.value
+    (True, True)
     """
-    from course_lib.lenz.whitening import WhiteningStats
+    from course_lib.views.lenz import whitening_explorer_settings
 
-    if not isinstance(sample, dict) or any(k not in sample for k in ("rgb", "depth", "K", "grasps")):
-        raise ValueError("sample: expected a sample dict with 'rgb', 'depth', 'K' and 'grasps'")
-    if not isinstance(stats, WhiteningStats):
-        raise ValueError(f"stats: expected WhiteningStats (fit_whitening), got {type(stats).__name__}")
-    grasps = as_grasps(sample["grasps"], "sample['grasps']")[:, :5]
-    if len(grasps) == 0:
-        raise ValueError("sample: 'grasps' is empty; the explorer needs at least one grasp")
-    if isinstance(grasp_index, bool) or int(grasp_index) != grasp_index or not 0 <= grasp_index < len(grasps):
-        raise ValueError(f"grasp_index: expected an integer in [0, {len(grasps)}), got {grasp_index!r}")
+    grasps = whitening_explorer_settings(sample, stats, grasp_index)
     return WhiteningExplorer(sample, stats, grasps, int(grasp_index), bool(mask_scaling), channels)
-
-
-#: The heat-map explorer's angles: Lenz's 0, 15, ..., 165 degrees.
-HEATMAP_ANGLES_DEG = tuple(range(0, 180, 15))
 
 
 class HeatmapExplorer(W.VBox):
@@ -504,28 +474,28 @@ class HeatmapExplorer(W.VBox):
     openings, pixels) and ``.segment`` (a ``Dropdown`` of the segments).
     Outputs: ``.image`` (``ipywidgets.Image``: the heat map over the scene,
     the best rectangle in magenta) and ``.report`` (``ipywidgets.HTML``).
-    Every change makes one call into :func:`course_lib.lenz.views.heatmap_view`.
+    Every change makes one call into :func:`course_lib.views.lenz.heatmap_view`.
 
     Build it with :func:`heatmap_explorer`.
     """
 
-    def __init__(self, detector, sample: dict, segments: list, labels: list[str], segment_index: int,
-                 theta_deg: int, widths: list[float], w, h, step_px, net: str, channels):
+    def __init__(self, detector, sample: dict, settings: dict, step_px, net: str):
         self._detector = detector
         self._sample = sample
-        self._segments = segments
-        self._h = h
+        self._segments = settings["segments"]
+        self._h = settings["h"]
         self._step_px = step_px
         self._net = net
-        self._channels = channels
+        self._channels = settings["channels"]
         style = {"description_width": "90px"}
         layout = W.Layout(width="420px")
-        self.theta = W.IntSlider(value=theta_deg, min=0, max=165, step=15, description="θ (°)", style=style,
-                                 layout=layout, continuous_update=False)
-        self.w = W.SelectionSlider(options=[("all", "all")] + [(f"{v:g}", v) for v in widths], value=w,
-                                   description="w (px)", style=style, layout=layout, continuous_update=False)
-        self.segment = W.Dropdown(options=[(lbl, i) for i, lbl in enumerate(labels)], value=segment_index,
-                                  description="segment", style=style, layout=layout)
+        self.theta = W.IntSlider(value=settings["theta_deg"], min=0, max=165, step=15, description="θ (°)",
+                                 style=style, layout=layout, continuous_update=False)
+        self.w = W.SelectionSlider(options=[("all", "all")] + [(f"{v:g}", v) for v in settings["widths"]],
+                                   value=settings["w"], description="w (px)", style=style, layout=layout,
+                                   continuous_update=False)
+        self.segment = W.Dropdown(options=[(lbl, i) for i, lbl in enumerate(settings["labels"])],
+                                  value=settings["segment_index"], description="segment", style=style, layout=layout)
         wid = np.asarray(sample["rgb"]).shape[1]
         self.image = W.Image(format="png", layout=W.Layout(max_width="100%"))
         if wid < 480:
@@ -537,7 +507,7 @@ class HeatmapExplorer(W.VBox):
         self._update()
 
     def _update(self, change=None) -> None:
-        from course_lib.lenz.views import heatmap_view
+        from course_lib.views.lenz import heatmap_view
 
         w = None if self.w.value == "all" else float(self.w.value)
         self.image.value, self.report.value = heatmap_view(
@@ -562,6 +532,8 @@ def heatmap_explorer(detector, sample: dict, segment_index: int = 0, *, segments
     score function uses ``search.DEFAULT_WIDTHS_PX``).  h: the jaw size
     with one opening (None: the smallest of the detector's; 'all' uses
     every jaw size).  step_px: the centre spacing (None: the detector's).
+    The arguments are checked by
+    :func:`course_lib.views.lenz.heatmap_explorer_settings`.
 
     Returns a :class:`HeatmapExplorer` (an ``ipywidgets.VBox``): display it,
     or set ``.theta.value`` / ``.w.value`` and read ``.image.value``.
@@ -573,40 +545,16 @@ def heatmap_explorer(detector, sample: dict, segment_index: int = 0, *, segments
     >>> 'class="best-score">1.000<' in app.report.value
     True
     """
-    from course_lib.lenz import views
-    from course_lib.lenz.search import DEFAULT_WIDTHS_PX
+    from course_lib.views.lenz import heatmap_explorer_settings
 
-    if not isinstance(sample, dict) or "rgb" not in sample:
-        raise ValueError("sample: expected a sample dict with 'rgb'")
-    is_detector = views._is_detector(detector)
-    if not is_detector and not callable(detector):
-        raise ValueError(f"detector: expected a LenzDetector or a callable score_fn, got {type(detector).__name__}")
-    if segments is None:
-        if is_detector:
-            segments = detector.segments(sample)
-        else:
-            segments = [np.asarray(o["mask"], bool) for o in sample.get("objects", [])]
-    segments = [s for s in segments if np.asarray(getattr(s, "mask", s)).any()]
-    if not segments:
-        raise ValueError("segments: no non-empty segment to search")
-    if isinstance(segment_index, bool) or int(segment_index) != segment_index or not 0 <= segment_index < len(segments):
-        raise ValueError(f"segment_index: expected an integer in [0, {len(segments)}), got {segment_index!r}")
-    if theta_deg not in HEATMAP_ANGLES_DEG:
-        raise ValueError(f"theta_deg: expected one of {list(HEATMAP_ANGLES_DEG)}, got {theta_deg!r}")
-    widths = [float(v) for v in (views._search_setting(detector, "widths_px", DEFAULT_WIDTHS_PX))]
-    if h is None:
-        h = float(min(views._search_setting(detector, "heights_px", views.DEFAULT_HEIGHTS_PX)))
-    widths = [v for v in widths if v >= h] or [float(h)]
-    if isinstance(w, str) and w == "all":
-        pass
-    elif isinstance(w, (int, float, np.number)) and not isinstance(w, bool) and float(w) in widths:
-        w = float(w)
-    else:
-        raise ValueError(f"w: expected 'all' or one of the widths {widths}, got {w!r}")
-    labels = []
-    for i, s in enumerate(segments):
-        verdict = "" if not hasattr(s, "graspable") else (" (graspable)" if s.graspable else " (not graspable)")
-        labels.append(f"segment {i}{verdict}, {int(np.count_nonzero(getattr(s, 'mask', s)))} px")
-    channels = detector.channels(sample) if is_detector else None
-    return HeatmapExplorer(detector, sample, list(segments), labels, int(segment_index), int(theta_deg), widths,
-                           w, h, step_px, net, channels)
+    settings = heatmap_explorer_settings(detector, sample, segment_index, segments, theta_deg, w, h)
+    return HeatmapExplorer(detector, sample, settings, step_px, net)
+
+
+def __getattr__(name: str):
+    """``HEATMAP_ANGLES_DEG`` lives in :mod:`course_lib.views.lenz` (which imports torch): loaded on first use."""
+    if name == "HEATMAP_ANGLES_DEG":
+        from course_lib.views.lenz import HEATMAP_ANGLES_DEG
+
+        return HEATMAP_ANGLES_DEG
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

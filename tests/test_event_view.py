@@ -1,4 +1,5 @@
-"""Tests for event drawing (course_lib.viz), the event views (course_lib.event_view) and the two event widgets.
+"""Tests for event drawing (course_lib.viz), the event views (course_lib.views.dvs and .events), the re-timing
+models (course_lib.event_timing) and the two event widgets.
 
 Widgets are driven the way a student drives them: by setting a control's
 ``.value``; the tests read ``.image.value`` (PNG bytes) and ``.report.value``
@@ -22,9 +23,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from PIL import Image
 
-from course_lib import event_view as V
+from course_lib import event_timing as T
 from course_lib import events as E
 from course_lib import viz, widgets
+from course_lib.views import dvs as D
+from course_lib.views import events as V
 from course_lib.dvs import DVSEmulator, lin_log
 from course_lib.eventtypes import EVENT_DTYPE
 
@@ -126,21 +129,21 @@ def test_draw_events_rejects_unsorted_events():
         viz.draw_events(_ev([(5, 0, 0, 1), (1, 0, 0, 1)]), (1, 1))
 
 
-# ----------------------------------------------------------------------------- viz.encoding_to_rgb
+# ----------------------------------------------------------------------------- V.encoding_to_rgb
 
 
 def test_encoding_to_rgb_frequency_is_grey_levels():
     """One event gives 255 * tanh(1/2) = 117.8 -> grey 118; two give 194.2 -> 194."""
     freq = E.frequency_encoding(_ev([(0, 1, 0, 1), (1, 2, 0, -1), (2, 2, 0, 1)]), (1, 3))
-    out = viz.encoding_to_rgb(freq, "frequency")
+    out = V.encoding_to_rgb(freq, "frequency")
     assert out[0].tolist() == [[0, 0, 0], [118, 118, 118], [194, 194, 194]]
 
 
 def test_encoding_to_rgb_count_split_channels_on_red_off_blue():
     counts = E.count_frame(_ev([(0, 0, 0, 1), (1, 1, 0, -1), (2, 1, 0, -1)]), (1, 3), polarity="split")
-    out = viz.encoding_to_rgb(counts, "count", vmax=1)
+    out = V.encoding_to_rgb(counts, "count", vmax=1)
     assert out[0].tolist() == [ON, OFF, [0, 0, 0]]
-    half = viz.encoding_to_rgb(counts, "count", vmax=2)  # pixel 0 at half scale, pixel 1 (2 OFF) full
+    half = V.encoding_to_rgb(counts, "count", vmax=2)  # pixel 0 at half scale, pixel 1 (2 OFF) full
     assert half[0, 0].tolist() == np.rint(np.array(ON) / 2).astype(int).tolist()
     assert half[0, 1].tolist() == OFF
 
@@ -150,7 +153,7 @@ def test_encoding_to_rgb_zero_is_black_for_every_kind():
     for kind, arr in [("frequency", np.zeros(hw)), ("count", np.zeros((2,) + hw)), ("count", np.zeros(hw)),
                       ("time_surface", np.zeros(hw)), ("time_surface", np.zeros((2,) + hw)),
                       ("voxel_grid", np.zeros((3,) + hw)), ("signed", np.zeros(hw)), ("gray", np.zeros(hw))]:
-        out = viz.encoding_to_rgb(arr, kind)
+        out = V.encoding_to_rgb(arr, kind)
         if kind == "voxel_grid":
             assert out.shape == (3, 3 * 4 + 2 * 2, 3)
             bins = [out[:, j * 6 : j * 6 + 4] for j in range(3)]
@@ -162,17 +165,17 @@ def test_encoding_to_rgb_zero_is_black_for_every_kind():
 def test_encoding_to_rgb_voxel_and_signed_colours():
     vox = np.zeros((2, 1, 2), np.float32)
     vox[0, 0, 0], vox[1, 0, 1] = 1.0, -1.0
-    out = viz.encoding_to_rgb(vox, "voxel_grid", pad=1)
+    out = V.encoding_to_rgb(vox, "voxel_grid", pad=1)
     assert out.shape == (1, 5, 3)
     assert out[0, 0].tolist() == ON and out[0, 4].tolist() == OFF and out[0, 1].tolist() == [0, 0, 0]
-    signed = viz.encoding_to_rgb(np.array([[2.0, -4.0, 0.0]]), "signed", vmax=4.0)
+    signed = V.encoding_to_rgb(np.array([[2.0, -4.0, 0.0]]), "signed", vmax=4.0)
     assert signed[0, 0].tolist() == np.rint(np.array(ON) / 2).astype(int).tolist()
     assert signed[0, 1].tolist() == OFF and signed[0, 2].tolist() == [0, 0, 0]
 
 
 def test_encoding_to_rgb_time_surface_colour_map():
     ts = np.array([[0.0, 0.25, 1.0]])
-    out = viz.encoding_to_rgb(ts, "time_surface")
+    out = V.encoding_to_rgb(ts, "time_surface")
     assert out[0, 0].tolist() == [0, 0, 0]
     lum = out[0].astype(int).sum(axis=1)
     assert 0 < lum[1] < lum[2]  # inferno gets brighter with the value
@@ -182,7 +185,7 @@ def test_encoding_to_rgb_robust_scale_ignores_a_hot_pixel():
     """99 pixels with 1 event and one with 1000: the default scale is the 99th percentile (1), not 1000."""
     counts = np.ones((10, 10), np.int64)
     counts[0, 0] = 1000
-    out = viz.encoding_to_rgb(counts, "gray")
+    out = V.encoding_to_rgb(counts, "gray")
     assert out[5, 5, 0] == 255 and out[0, 0, 0] == 255
 
 
@@ -200,14 +203,14 @@ def test_encoding_to_rgb_robust_scale_ignores_a_hot_pixel():
 )
 def test_encoding_to_rgb_bad_input(arr, kind, word):
     with pytest.raises(ValueError, match=word):
-        viz.encoding_to_rgb(arr, kind)
+        V.encoding_to_rgb(arr, kind)
 
 
-# ----------------------------------------------------------------------------- viz.draw_event_rate, pixel_trace_figure
+# ----------------------------------------------------------------------------- D.draw_event_rate, pixel_trace_figure
 
 
 def test_draw_event_rate_on_bars_up_off_bars_down():
-    img = viz.draw_event_rate([0, 1000, 2000], [10, 0], [0, 10], size=(100, 200))
+    img = D.draw_event_rate([0, 1000, 2000], [10, 0], [0, 10], size=(100, 200))
     assert img.shape == (100, 200, 3)
     mid = (14 + 86) // 2
     on_px = np.all(img == ON, axis=2)
@@ -217,16 +220,16 @@ def test_draw_event_rate_on_bars_up_off_bars_down():
     ys, xs = np.nonzero(off_px)
     assert ys.size and ys.min() > mid and xs.min() >= 100  # second bin, below
     with pytest.raises(ValueError, match="edges_us"):
-        viz.draw_event_rate([0], [], [])
+        D.draw_event_rate([0], [], [])
     with pytest.raises(ValueError, match="off_counts"):
-        viz.draw_event_rate([0, 1, 2], [1, 1], [1])
+        D.draw_event_rate([0, 1, 2], [1, 1], [1])
 
 
 def test_pixel_trace_figure_draws_and_checks_keys():
     tr = {"t_us": np.array([0, 1000, 2000]), "log": np.array([0.0, 0.3, 0.5]), "ev_t": np.array([666, 1500]),
           "ev_p": np.array([1, 1]), "ref_t": np.array([0, 666, 1500]), "ref": np.array([0.0, 0.2, 0.4]),
           "pos_thres": 0.2, "neg_thres": 0.2}
-    fig = viz.pixel_trace_figure(tr, stamps={"at frames": np.array([1000, 2000])}, title="px")
+    fig = D.pixel_trace_figure(tr, stamps={"at frames": np.array([1000, 2000])}, title="px")
     try:
         ax = fig.axes[0]
         assert ax.get_title() == "px" and ax.get_xlabel() == "time (ms)"
@@ -235,9 +238,9 @@ def test_pixel_trace_figure_draws_and_checks_keys():
     finally:
         plt.close(fig)
     with pytest.raises(ValueError, match="stamps"):
-        viz.pixel_trace_figure(tr, stamps={"bad": np.array([1])})
+        D.pixel_trace_figure(tr, stamps={"bad": np.array([1])})
     with pytest.raises(ValueError, match="missing"):
-        viz.pixel_trace_figure({k: v for k, v in tr.items() if k != "ref"})
+        D.pixel_trace_figure({k: v for k, v in tr.items() if k != "ref"})
 
 
 # ----------------------------------------------------------------------------- event_view: windows and encodings
@@ -329,32 +332,32 @@ def test_rate_per_bin_counts_every_event_in_range_once(seed, n, bin_us):
 def test_dvs_view_static_scene_gives_no_events_and_threshold_lowers_count():
     frames, t = _moving_edge()
     static = np.repeat(frames[:1], len(t), axis=0)
-    png, html = V.dvs_view(static, t, {"sigma_thres": 0.0})
+    png, html = D.dvs_view(static, t, {"sigma_thres": 0.0})
     assert _n_events(html) == 0
     img = _decode(png)
     assert np.all(img[:, : frames.shape[2]] == 255)  # an empty event image
-    counts = [_n_events(V.dvs_view(frames, t, {"pos_thres": c, "neg_thres": c})[1]) for c in (0.1, 0.2, 0.4)]
+    counts = [_n_events(D.dvs_view(frames, t, {"pos_thres": c, "neg_thres": c})[1]) for c in (0.1, 0.2, 0.4)]
     assert counts[0] > counts[1] > counts[2] > 0
 
 
 def test_dvs_view_conditions_and_errors():
     frames, t = _moving_edge()
-    both = V.light_and_dark(frames)
-    assert np.allclose(both["dark"], frames * V.DARK_GAIN)
-    _, light_html = V.dvs_view(both, t, {}, light="light")
-    _, dark_html = V.dvs_view(both, t, {}, light="dark")
+    both = D.light_and_dark(frames)
+    assert np.allclose(both["dark"], frames * D.DARK_GAIN)
+    _, light_html = D.dvs_view(both, t, {}, light="light")
+    _, dark_html = D.dvs_view(both, t, {}, light="dark")
     assert "light:" in light_html and "dark:" in dark_html
     # the same scene, 5x darker: the log response makes contrast (not brightness) count, so events remain
     assert _n_events(dark_html) > 0
-    assert _n_events(V.dvs_view(frames, t, {})[1]) == _n_events(light_html)
+    assert _n_events(D.dvs_view(frames, t, {})[1]) == _n_events(light_html)
     with pytest.raises(ValueError, match="light"):
-        V.dvs_view(frames, t, {}, light="dark")
+        D.dvs_view(frames, t, {}, light="dark")
     with pytest.raises(ValueError, match="light"):
-        V.dvs_view(both, t, {}, light="dusk")
+        D.dvs_view(both, t, {}, light="dusk")
     with pytest.raises(ValueError, match="params"):
-        V.dvs_view(frames, t, {"threshold": 0.3})
+        D.dvs_view(frames, t, {"threshold": 0.3})
     with pytest.raises(ValueError, match="t_us"):
-        V.dvs_view(frames, t.astype(float), {})
+        D.dvs_view(frames, t.astype(float), {})
 
 
 def test_pixel_trace_reference_meets_the_log_at_each_event():
@@ -364,23 +367,23 @@ def test_pixel_trace_reference_meets_the_log_at_each_event():
     frames = np.exp(log)[:, None, None] * np.ones((1, 2, 3))
     t = np.arange(len(log), dtype=np.int64) * 1000
     ev = DVSEmulator(sigma_thres=0.0, pos_thres=0.2, neg_thres=0.15).emulate(frames, t)
-    tr = V.pixel_trace(frames, t, 1, 1, ev, pos_thres=0.2, neg_thres=0.15)
+    tr = D.pixel_trace(frames, t, 1, 1, ev, pos_thres=0.2, neg_thres=0.15)
     assert np.allclose(tr["log"], lin_log(frames[:, 1, 1]))
     assert tr["ev_p"].tolist() == [1] * 5 + [-1] * 4  # +1.0 / 0.2 = 5 ON, then -0.7 / 0.15 -> 4 OFF
     at_event = np.interp(tr["ev_t"], t, tr["log"])
     assert np.allclose(at_event, tr["ref"][1:], atol=2e-4)  # 1 us rounding at a slope of 1e-4 per us
     assert np.allclose(np.diff(tr["ref"]), np.where(tr["ev_p"] > 0, 0.2, -0.15))
     with pytest.raises(ValueError, match="x, y"):
-        V.pixel_trace(frames, t, 3, 0, ev)
+        D.pixel_trace(frames, t, 3, 0, ev)
 
 
 def test_restamp_at_frames_moves_events_to_the_next_frame_time():
     ev = _ev([(0, 0, 0, 1), (1, 0, 0, 1), (999, 1, 0, -1), (1000, 0, 0, 1), (1001, 1, 0, 1)])
-    out = V.restamp_at_frames(ev, np.array([0, 1000, 2000]))
+    out = T.restamp_at_frames(ev, np.array([0, 1000, 2000]))
     assert out["t"].tolist() == [0, 1000, 1000, 1000, 2000]
     assert np.array_equal(out[["x", "y", "p"]], ev[["x", "y", "p"]])
     with pytest.raises(ValueError, match="ev"):
-        V.restamp_at_frames(ev, np.array([0, 1000]))
+        T.restamp_at_frames(ev, np.array([0, 1000]))
 
 
 @settings(max_examples=25, deadline=None)
@@ -390,7 +393,7 @@ def test_restamp_like_v2e_keeps_events_in_their_interval_on_shared_substeps(seed
     t_frames = np.array([0, 1000, 2500, 4000, 10_000])
     ev = _random_events(rng, n, hw=(2, 3), t_max=10_001)
     ev["t"] = np.sort(np.maximum(ev["t"], 1))
-    out = V.restamp_like_v2e(ev, t_frames)
+    out = T.restamp_like_v2e(ev, t_frames)
     assert np.all(np.diff(out["t"]) >= 0) and out.size == ev.size
     k_in = np.searchsorted(t_frames, ev["t"], side="left")
     k_out = np.searchsorted(t_frames, out["t"], side="left")
@@ -409,21 +412,21 @@ def test_restamp_like_v2e_golden():
     """Interval (0, 1000]: pixel 1 fires 4 times, so n = 4 sub-steps of 250 us; the lone late event at 990
     (pixel 0) is stamped at the first sub-step, 250 us, 740 us early."""
     ev = _ev([(100, 1, 0, 1), (300, 1, 0, 1), (500, 1, 0, 1), (700, 1, 0, 1), (990, 0, 0, 1)])
-    out = V.restamp_like_v2e(ev, np.array([0, 1000]))
+    out = T.restamp_like_v2e(ev, np.array([0, 1000]))
     assert out[["t", "x"]].tolist() == [(250, 1), (250, 0), (500, 1), (750, 1), (1000, 1)]
-    kept = V.restamp_like_v2e(ev, np.array([0, 1000]), sort=False)  # input order: per-event errors
+    kept = T.restamp_like_v2e(ev, np.array([0, 1000]), sort=False)  # input order: per-event errors
     assert kept["t"].tolist() == [250, 500, 750, 1000, 250]
     assert np.array_equal(kept[["x", "y", "p"]], ev[["x", "y", "p"]])
 
 
 def test_long_exposure_smears_a_moving_edge():
     frames, _ = _moving_edge(T=11, speed_px_per_frame=1.0)
-    blur = V.long_exposure(frames)
+    blur = T.long_exposure(frames)
     row = blur[0].astype(int)
     assert row[0] == 160 and row[-1] == 40
     assert np.count_nonzero((row > 45) & (row < 155)) >= 8  # a 10 px ramp instead of a 1 px edge
     with pytest.raises(ValueError, match="frames"):
-        V.long_exposure(np.zeros((2, 2)))
+        T.long_exposure(np.zeros((2, 2)))
 
 
 def test_near_boundary_and_isolated_pixels():
@@ -489,7 +492,7 @@ def test_event_window_explorer_empty_window_is_black_and_window_slider_counts():
         app.encoding.value = enc
         img = _decode(app.image.value)
         if enc == "voxel_grid":  # five black bins, with grey gaps between them
-            assert np.array_equal(img, viz.encoding_to_rgb(np.zeros((5, 10, 12)), "voxel_grid"))
+            assert np.array_equal(img, V.encoding_to_rgb(np.zeros((5, 10, 12)), "voxel_grid"))
             img = img[:, :12]
         assert not img.any(), enc
     app.t_end.value = app.t_end.max

@@ -1,4 +1,4 @@
-"""Tests for course_lib.lenz.views (the pictures of notebook 05) and its two widgets.
+"""Tests for course_lib.views.lenz (the pictures of notebook 05) and its two widgets.
 
 Pictures are checked pixel by pixel where a colour means something (a
 masked entry is a checker grey, +vmax is pure red, a faded filter tile is
@@ -21,7 +21,7 @@ from hypothesis import strategies as st
 from PIL import Image
 
 from course_lib import widgets
-from course_lib.lenz import views as V
+from course_lib.views import lenz as V
 from course_lib.lenz.detector import LenzDetector
 from course_lib.lenz.patches import extract_patches, lenz_channels
 from course_lib.lenz.search import DEFAULT_HEIGHTS_PX, closed_loop_search, exhaustive_search, sliding_window_candidates

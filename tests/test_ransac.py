@@ -1,4 +1,6 @@
-"""Tests for course_lib.segmentation.ransac: fit_plane_ransac (numpy and Open3D) and ransac_iterations."""
+"""Tests for course_lib.segmentation.ransac: fit_plane_ransac (numpy and Open3D), ransac_iterations, and the readable
+step-by-step RANSAC (ransac_trace and its steps), held to the fast fit: the same draws for the same seed, so the
+trace's best hypothesis refitted is fit_plane_ransac's plane, and the same inliers for a given hypothesis."""
 
 import subprocess
 import sys
@@ -10,7 +12,9 @@ from hypothesis import strategies as st
 
 from course_lib.datasets.synthetic import render_scene
 from course_lib.segmentation.geometry import backproject
-from course_lib.segmentation.ransac import fit_plane_ransac, ransac_iterations
+from course_lib.segmentation.ransac import (RansacStep, _refit, fit_plane_ransac, least_squares_plane, plane_angle_deg,
+                                            plane_from_points, ransac_iterations, ransac_trace, refit_plane,
+                                            signed_distance)
 
 
 def _angle_deg(a, b):
@@ -308,3 +312,233 @@ def test_ransac_iterations_bad_arguments():
         ransac_iterations(0.5, 0.0)
     with pytest.raises(ValueError, match="sample_size"):
         ransac_iterations(0.5, 0.9, sample_size=0)
+
+
+# ----------------------------------------------------------------------------- the readable RANSAC, step by step
+# (segmentation.ransac's ransac_trace and its steps; the tests tie them to fit_plane_ransac)
+
+Z1 = [0.0, 0.0, -1.0, 1.0]  # the plane Z = 1, normal toward the camera
+
+
+def _trace_cloud(seed: int, n_table: int = 1500, n_clutter: int = 500, noise_m: float = 0.0):
+    """A tilted table plane with uniform clutter above it; returns (points (N, 3), true plane)."""
+    rng = np.random.default_rng(seed)
+    tilt = rng.uniform(-0.2, 0.2, 2)
+    normal = np.array([tilt[0], tilt[1], -1.0])
+    normal /= np.linalg.norm(normal)
+    d = rng.uniform(0.5, 1.0)
+    xy = rng.uniform(-0.4, 0.4, (n_table, 2))
+    z = -(normal[0] * xy[:, 0] + normal[1] * xy[:, 1] + d) / normal[2]
+    table = np.c_[xy, z] + rng.normal(0, noise_m, (n_table, 3))
+    clutter = np.c_[rng.uniform(-0.4, 0.4, (n_clutter, 2)), rng.uniform(0.2, d - 0.05, n_clutter)]
+    pts = np.r_[table, clutter]
+    return pts[rng.permutation(len(pts))], np.append(normal, d)
+
+
+
+@pytest.fixture(scope="module")
+def tiny_sample():
+    from course_lib import datasets
+
+    return datasets.load("tiny")[0]
+
+
+# ----------------------------------------------------------------------------- the three steps
+
+
+def test_plane_from_points_golden_and_orientation():
+    """Points (0,0,1), (1,0,1), (0,1,1): edges (1,0,0) and (0,1,0), cross product (0,0,1), so the
+    plane Z - 1 = 0; turned toward the camera (d > 0) it is [0, 0, -1, 1]."""
+    assert np.allclose(plane_from_points([[0, 0, 1.0], [1, 0, 1.0], [0, 1, 1.0]]), Z1)
+    # the order of the points flips the cross product, not the answer
+    assert np.allclose(plane_from_points([[0, 1, 1.0], [1, 0, 1.0], [0, 0, 1.0]]), Z1)
+
+
+def test_plane_from_points_degenerate_is_none_and_bad_shape_raises():
+    assert plane_from_points([[0, 0, 1.0], [1, 1, 1.0], [2, 2, 1.0]]) is None  # collinear
+    assert plane_from_points([[0, 0, 1.0], [0, 0, 1.0], [1, 0, 1.0]]) is None  # a repeated point
+    with pytest.raises(ValueError, match="p:"):
+        plane_from_points([[0, 0, 1.0], [1, 0, 1.0]])
+    with pytest.raises(ValueError, match="p:"):
+        plane_from_points([[0, 0, np.nan], [1, 0, 1.0], [0, 1, 1.0]])
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.floats(-1, 1), min_size=9, max_size=9), st.floats(0.3, 2.0))
+def test_plane_from_points_passes_through_its_points(coords, shift):
+    p = np.array(coords).reshape(3, 3) + [0, 0, shift]
+    plane = plane_from_points(p)
+    e1, e2 = p[1] - p[0], p[2] - p[0]
+    if np.linalg.norm(np.cross(e1, e2)) <= 1e-6 * np.linalg.norm(e1) * np.linalg.norm(e2):
+        assert plane is None
+        return
+    assert plane is not None and np.isclose(np.linalg.norm(plane[:3]), 1.0) and plane[3] >= 0
+    assert np.allclose(p @ plane[:3] + plane[3], 0.0, atol=1e-9)
+
+
+def test_signed_distance_golden_nan_and_bad_plane():
+    """Z = 0.7 is 0.3 m in front of the plane Z = 1 (the camera's side): +0.3; Z = 1.2 is behind: -0.2."""
+    d = signed_distance([[0, 0, 0.7], [5, -3, 1.2], [np.nan, 0, 1]], [0, 0, -2.0, 2.0])  # any scale
+    assert np.allclose(d[:2], [0.3, -0.2]) and np.isnan(d[2])
+    with pytest.raises(ValueError, match="plane"):
+        signed_distance([[0, 0, 1.0]], [0, 0, 0, 1.0])
+    with pytest.raises(ValueError, match="points"):
+        signed_distance([[0, 0]], Z1)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 10_000))
+def test_least_squares_plane_recovers_an_exact_plane(seed):
+    rng = np.random.default_rng(seed)
+    n = rng.normal(size=3)
+    n /= np.linalg.norm(n)
+    d = rng.uniform(0.2, 2.0)
+    # points on the plane: the foot -d n plus in-plane offsets
+    basis = np.linalg.svd(n[None, :])[2][1:]
+    pts = -d * n + rng.uniform(-1, 1, (50, 2)) @ basis
+    plane = least_squares_plane(pts)
+    assert plane_angle_deg(plane, n) < 1e-6
+    assert np.allclose(pts @ plane[:3] + plane[3], 0.0, atol=1e-9) and plane[3] > 0
+
+
+def test_least_squares_plane_needs_three_points():
+    with pytest.raises(ValueError, match="at least 3"):
+        least_squares_plane([[0, 0, 1.0], [1, 0, 1.0], [np.nan, 0, 1.0]])
+
+
+def test_refit_plane_beats_a_tilted_hypothesis_and_reselects():
+    pts, truth = _trace_cloud(4, noise_m=0.002)
+    c, s = np.cos(np.radians(1.0)), np.sin(np.radians(1.0))
+    n = np.array([[1, 0, 0], [0, c, -s], [0, s, c]]) @ truth[:3]  # the normal turned by 1 deg about X
+    tilted = np.append(n, truth[3] * (n @ truth[:3]))  # through the foot of the camera, -d n
+    refit, inl = refit_plane(pts, tilted, 0.01)
+    assert plane_angle_deg(refit, truth) < 0.2 < plane_angle_deg(tilted, truth)
+    assert np.array_equal(inl, np.abs(signed_distance(pts, refit)) < 0.01)
+    with pytest.raises(ValueError, match="a refit needs at least 3"):
+        refit_plane(pts, [0, 0, -1, 5.0], 0.01)  # a plane far behind everything
+
+
+def test_plane_angle_deg_ignores_sign_and_offset():
+    assert plane_angle_deg([0, 0, 1, 5], [0, 0, -1, 0.1]) == pytest.approx(0.0, abs=1e-9)
+    assert plane_angle_deg([1, 0, 0], [0, 3, 0]) == pytest.approx(90.0)
+    assert plane_angle_deg([1, 1, 0], [1, 0, 0]) == pytest.approx(45.0)
+    with pytest.raises(ValueError, match="b:"):
+        plane_angle_deg([1, 0, 0], [0, 0, 0])
+
+
+# ----------------------------------------------------------------------------- the trace
+
+
+def test_trace_records_are_consistent():
+    pts, _ = _trace_cloud(1, noise_m=0.001)
+    trace = ransac_trace(pts, threshold_m=0.01, iterations=25, seed=3)
+    assert [s.iteration for s in trace] == list(range(1, 26))
+    n = len(pts)
+    best = 0
+    for s in trace:
+        assert s.n_points == n and s.sample.shape == (3,)
+        # the count is the hypothesis's inliers among all the points
+        assert s.n_inliers == np.count_nonzero(np.abs(signed_distance(pts, s.plane)) < 0.01)
+        best = max(best, s.n_inliers)
+        assert s.best_inliers == best and 1 <= s.best_iteration <= s.iteration
+        assert trace[s.best_iteration - 1].n_inliers == best
+        assert np.array_equal(trace[s.best_iteration - 1].plane, s.best_plane)
+        assert s.needed == ransac_iterations(1 - best / n, 0.999)
+
+
+def test_trace_is_deterministic_and_depends_on_seed():
+    pts, _ = _trace_cloud(2)
+    a = ransac_trace(pts, 0.01, 10, seed=5)
+    b = ransac_trace(pts, 0.01, 10, seed=np.random.default_rng(5))
+    c = ransac_trace(pts, 0.01, 10, seed=6)
+    assert all(np.array_equal(x.sample, y.sample) for x, y in zip(a, b))
+    assert not all(np.array_equal(x.sample, y.sample) for x, y in zip(a, c))
+
+
+def test_trace_samples_index_valid_pixels_of_a_point_map():
+    """On a point map, samples are flat pixel indices; pixels without depth are never drawn."""
+    P = np.dstack([*np.meshgrid(np.arange(8.0), np.arange(5.0)), np.ones((5, 8))])
+    P[:, :4] = np.nan  # the left half has no depth
+    trace = ransac_trace(P, 0.01, 30, seed=0)
+    rows, cols = np.unravel_index(np.concatenate([s.sample for s in trace]), (5, 8))
+    assert cols.min() >= 4 and trace[0].n_points == 20
+    assert trace[-1].best_inliers == 20  # every valid point is on Z = 1
+
+
+@settings(max_examples=12, deadline=None)
+@given(st.integers(0, 10_000), st.sampled_from([0.005, 0.01, 0.02]))
+def test_trace_refit_agrees_with_fit_plane_ransac(seed, threshold):
+    """With the same seed, the trace draws what fit_plane_ransac draws, so after as many hypotheses
+    its best plane, refitted, is fit_plane_ransac's plane (up to float32 scoring ties: within 1 deg)."""
+    pts, truth = _trace_cloud(seed, noise_m=0.002)
+    plane, inl, info = fit_plane_ransac(pts, threshold_m=threshold, seed=seed, return_info=True)
+    trace = ransac_trace(pts, threshold_m=threshold, iterations=info["iterations"], seed=seed)
+    refit, refit_inl = refit_plane(pts, trace[-1].best_plane, threshold)
+    assert plane_angle_deg(refit, plane) < 1.0
+    assert plane_angle_deg(refit, truth) < 1.0
+    assert all(a.best_inliers <= b.best_inliers for a, b in zip(trace, trace[1:]))
+
+
+def test_trace_on_the_tiny_set_is_fit_plane_ransac_exactly(tiny_sample):
+    P = backproject(tiny_sample["depth"], tiny_sample["K"])
+    plane, inl, info = fit_plane_ransac(P, threshold_m=0.01, seed=0, return_info=True)
+    trace = ransac_trace(P, threshold_m=0.01, iterations=info["iterations"], seed=0)
+    refit, refit_inl = refit_plane(P, trace[-1].best_plane, 0.01)
+    assert plane_angle_deg(refit, plane) < 1e-6 and np.array_equal(refit_inl, inl)
+
+
+def test_trace_noise_free_finds_the_exact_plane():
+    pts, truth = _trace_cloud(7, n_table=600, n_clutter=400)
+    trace = ransac_trace(pts, 0.001, iterations=60, seed=0)
+    assert trace[-1].best_inliers >= 600 and plane_angle_deg(trace[-1].best_plane, truth) < 1e-6
+    assert abs(trace[-1].best_plane[3] - truth[3]) < 1e-9
+
+
+def test_trace_stop_early_stops_at_the_stopping_rule():
+    pts, _ = _trace_cloud(3)
+    full = ransac_trace(pts, 0.01, 200, seed=1)
+    early = ransac_trace(pts, 0.01, 200, seed=1, stop_early=True)
+    stop = next(s.iteration for s in full if s.iteration >= s.needed)
+    assert len(early) == stop < 200
+    assert all(np.array_equal(a.sample, b.sample) for a, b in zip(early, full))
+
+
+def test_trace_collinear_points_give_no_plane():
+    line = np.c_[np.linspace(0, 1, 20), np.zeros(20), np.ones(20)]
+    trace = ransac_trace(line, 0.01, 5)
+    assert all(s.plane is None and s.best_plane is None and s.n_inliers == 0 for s in trace)
+    assert trace[-1].needed == np.inf
+
+
+@pytest.mark.parametrize("kw, name", [
+    (dict(threshold_m=0.0), "threshold_m"), (dict(iterations=0), "iterations"), (dict(iterations=2.5), "iterations"),
+    (dict(probability=1.0), "probability"),
+])
+def test_trace_bad_arguments(kw, name):
+    pts, _ = _trace_cloud(0, 50, 10)
+    args = dict(threshold_m=0.01, iterations=5) | kw
+    with pytest.raises(ValueError, match=name):
+        ransac_trace(pts, **args)
+
+
+def test_trace_bad_points():
+    with pytest.raises(ValueError, match="points"):
+        ransac_trace(np.zeros((10, 2)))
+    with pytest.raises(ValueError, match="at least 3 valid"):
+        ransac_trace(np.array([[0, 0, 1.0], [1, 0, 1.0], [np.nan, 0, 0]]))
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 10_000), threshold=st.sampled_from([0.003, 0.01, 0.03]))
+def test_readable_refit_selects_the_fast_fits_inliers_for_a_hypothesis(seed, threshold):
+    """For one hypothesis, the readable refit (refit_plane) and the fast fit's last step (_refit) keep the same
+    inliers and the same plane (up to the normal's sign, which fit_plane_ransac orients afterwards)."""
+    pts, _ = _trace_cloud(seed, 400, 200, noise_m=0.003)
+    hypothesis = plane_from_points(pts[:3])
+    if hypothesis is None or np.count_nonzero(np.abs(signed_distance(pts, hypothesis)) < threshold) < 3:
+        return
+    plane, inliers = refit_plane(pts, hypothesis, threshold)
+    fast_plane, fast_inliers = _refit(pts, hypothesis, threshold)
+    fast_plane = -fast_plane if fast_plane[3] < 0 else fast_plane
+    assert np.array_equal(inliers, fast_inliers)
+    assert np.allclose(plane, fast_plane, atol=1e-9)

@@ -1,4 +1,4 @@
-"""Tests for the metric explorer widget and the pure functions behind it (course_lib.metric_view).
+"""Tests for the metric explorer widget and the pure functions behind it (course_lib.views.metric).
 
 The widget is driven the way a student drives it: by setting a slider's
 ``.value``; the test reads ``.report.value`` (HTML) and ``.image.value`` (PNG
@@ -16,7 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from PIL import Image
 
-from course_lib import metric_view as mv
+from course_lib.views import metric as mv
 from course_lib import metrics
 from course_lib.widgets import MetricExplorer, metric_explorer
 

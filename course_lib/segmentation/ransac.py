@@ -25,13 +25,31 @@ satisfying ``a X + b Y + c Z + d = 0``.  The normal is turned toward the
 camera, so that ``d > 0`` for a plane in front of the camera (the camera
 centre, the origin, is on the side the normal points to); this is the
 convention of ``render_scene``'s ``meta['table_plane']``.
+
+Beside the fast fit sits the same algorithm written to be read, one step
+per function, for a few dozen iterations (notebook 04 draws it):
+:func:`ransac_trace` runs RANSAC one hypothesis at a time and records every
+step (:class:`RansacStep`: the 3 sampled points, their plane, its inlier
+count, the best plane so far and the iterations the stopping rule asks
+for), with :func:`plane_from_points`, :func:`signed_distance`,
+:func:`least_squares_plane` and :func:`refit_plane` as its steps.  With
+the same seed it draws the samples ``fit_plane_ransac`` draws (for clouds
+of at most ``score_points`` points, where every point is scored), so
+``refit_plane`` of its best hypothesis is ``fit_plane_ransac``'s answer;
+tests/test_ransac.py holds the two together.  The module is over 500
+lines because it keeps the fast fit and its readable twin in one place.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-__all__ = ["fit_plane_ransac", "ransac_iterations"]
+from course_lib.checks import check_float, check_int, check_plane
+
+__all__ = ["fit_plane_ransac", "ransac_iterations", "RansacStep", "plane_from_points", "signed_distance",
+           "least_squares_plane", "refit_plane", "plane_angle_deg", "ransac_trace"]
 
 _CHUNK_ELEMENTS = 1 << 18  # distances held at once while scoring: 256k float32 = 1 MB, cache-sized
 _FIRST_BATCH = 16  # hypotheses in the first batch; each later batch doubles, up to ``batch``
@@ -274,3 +292,257 @@ def fit_plane_ransac(points, threshold_m: float = 0.01, iterations: int = 1000, 
         return plane, mask
     info.update(inlier_ratio=float(inl.mean()), backend=backend)
     return plane, mask, info
+
+
+# ----------------------------------------------------------------------------- readable, step by step
+
+
+def _check_threshold(threshold_m) -> float:
+    t = check_float(threshold_m, "threshold_m")
+    if t <= 0:
+        raise ValueError(f"threshold_m: expected a positive distance in metres, got {threshold_m!r}")
+    return t
+
+
+def _point_array(points, name: str = "points") -> np.ndarray:
+    arr = np.asarray(points)
+    if arr.ndim not in (2, 3) or arr.shape[-1] != 3 or not np.issubdtype(arr.dtype, np.number):
+        raise ValueError(f"{name}: expected an (N, 3) array or an (H, W, 3) point map, got {arr.dtype} {arr.shape}")
+    return arr.astype(np.float64)
+
+
+def plane_from_points(p) -> np.ndarray | None:
+    """The plane through three points, or None when they are (nearly) collinear.
+
+    p: (3, 3) float, one point (metres) per row.  The normal is the cross
+    product of two edges, ``(p1 - p0) x (p2 - p0)``, made unit length and
+    turned toward the camera.  Three points on one line (or two equal)
+    define no plane: when the cross product is tiny beside the edges,
+    ``|e1 x e2| <= 1e-6 |e1| |e2|``, the answer is None (the same test as
+    ``fit_plane_ransac``, which skips such samples).
+
+    Returns (4,) float64 ``[a, b, c, d]`` or None.
+
+    >>> (plane_from_points([[0, 0, 1.0], [1, 0, 1.0], [0, 1, 1.0]]) + 0.0).tolist()   # Z = 1 (+ 0.0: no -0.0)
+    [0.0, 0.0, -1.0, 1.0]
+    >>> plane_from_points([[0, 0, 1.0], [1, 0, 1.0], [2, 0, 1.0]]) is None
+    True
+    """
+    pts = np.asarray(p, dtype=np.float64)
+    if pts.shape != (3, 3) or not np.all(np.isfinite(pts)):
+        raise ValueError(f"p: expected three finite 3-D points, a (3, 3) array, got shape {np.shape(p)}")
+    e1, e2 = pts[1] - pts[0], pts[2] - pts[0]
+    normal = np.cross(e1, e2)
+    length = np.linalg.norm(normal)
+    if not length > 1e-6 * np.linalg.norm(e1) * np.linalg.norm(e2):
+        return None
+    normal = normal / length
+    return _orient(np.append(normal, -normal @ pts[0]))
+
+
+def signed_distance(points, plane) -> np.ndarray:
+    """The signed distance of points to a plane, positive on the side its normal points to.
+
+    points: (N, 3) or (H, W, 3) metres (NaN rows give NaN).  plane:
+    ``[a, b, c, d]`` (normalised here).  Returns float64 of the leading
+    shape, metres: ``a X + b Y + c Z + d``.  With the normal toward the
+    camera, this is the height above a table plane; ``|distance| <
+    threshold`` is the RANSAC inlier test.
+
+    >>> np.round(signed_distance([[0, 0, 0.7], [0, 0, 1.0]], [0, 0, -1, 1.0]), 6).tolist()   # 30 cm above Z = 1, on it
+    [0.3, 0.0]
+    """
+    pts = _point_array(points)
+    p = check_plane(plane)
+    return pts @ p[:3] + p[3]
+
+
+def least_squares_plane(points) -> np.ndarray:
+    """The least-squares plane of points (the refit after RANSAC).
+
+    points: (N, 3) metres, N >= 3, rows with a NaN left out.  The plane
+    that minimises the sum of squared distances passes through the centroid,
+    and its normal is the direction in which the points vary least: the last
+    right singular vector of the centred points.  Returns (4,) float64
+    ``[a, b, c, d]``, normal toward the camera.
+
+    >>> rng = np.random.default_rng(0)
+    >>> xy = rng.uniform(-1, 1, (100, 2))
+    >>> (np.round(least_squares_plane(np.c_[xy, 0.5 + 0.1 * xy[:, 0]]), 6) + 0.0).tolist()   # Z = 0.5 + 0.1 X
+    [0.099504, 0.0, -0.995037, 0.497519]
+    """
+    pts = _point_array(points).reshape(-1, 3)
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    if len(pts) < 3:
+        raise ValueError(f"points: a plane needs at least 3 valid points, got {len(pts)}")
+    centroid = pts.mean(axis=0)
+    _, _, vt = np.linalg.svd(pts - centroid, full_matrices=False)
+    normal = vt[-1]
+    return _orient(np.append(normal, -normal @ centroid))
+
+
+def refit_plane(points, plane, threshold_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """RANSAC's last step: the least-squares plane of a hypothesis's inliers, and its own inliers.
+
+    points: (N, 3) or (H, W, 3) metres (NaN rows are never inliers).
+    plane: the best hypothesis ``[a, b, c, d]``.  threshold_m: the inlier
+    distance.  The plane through 3 noisy points tilts with their noise; the
+    least-squares plane of all its inliers (:func:`least_squares_plane`)
+    averages the noise out, and its inliers are selected again.  This is
+    what ``fit_plane_ransac`` does after its search, so
+    ``refit_plane(points, ransac_trace(...)[-1].best_plane, threshold_m)``
+    gives ``fit_plane_ransac``'s answer when the trace drew the same samples.
+
+    Returns ``(plane (4,), inliers)``: inliers a bool mask of the leading shape.
+
+    >>> rng = np.random.default_rng(1)
+    >>> pts = np.c_[rng.uniform(-0.3, 0.3, (2000, 2)), 0.7 + rng.normal(0, 0.002, 2000)]
+    >>> tilted = plane_from_points(pts[:3])
+    >>> refit, inl = refit_plane(pts, tilted, 0.01)
+    >>> plane_angle_deg(refit, [0, 0, -1, 0.7]) < plane_angle_deg(tilted, [0, 0, -1, 0.7]), bool(inl.all())
+    (True, True)
+    """
+    thr = _check_threshold(threshold_m)
+    pts = _point_array(points)
+    p = check_plane(plane)
+    valid = np.all(np.isfinite(pts), axis=-1)
+    first = np.zeros(valid.shape, bool)
+    first[valid] = np.abs(pts[valid] @ p[:3] + p[3]) < thr
+    if int(first.sum()) < 3:
+        raise ValueError(f"plane: it has {int(first.sum())} inliers within threshold_m; a refit needs at least 3")
+    refit = least_squares_plane(pts[first])
+    inliers = np.zeros(valid.shape, bool)
+    inliers[valid] = np.abs(pts[valid] @ refit[:3] + refit[3]) < thr
+    return refit, inliers
+
+
+def plane_angle_deg(a, b) -> float:
+    """The angle between two planes (or normals, or directions), in degrees in [0, 90].
+
+    a, b: ``[a, b, c, d]`` planes or (3,) vectors; only the first three
+    numbers count.  The sign of a normal does not matter (a plane has two),
+    so this is ``arccos |n_a . n_b|``.
+
+    >>> round(plane_angle_deg([0, 0, -1, 0.7], [0, np.sin(0.1), np.cos(0.1)]), 4)   # 0.1 rad, either sign
+    5.7296
+    """
+    u = np.asarray(a, dtype=np.float64).reshape(-1)
+    v = np.asarray(b, dtype=np.float64).reshape(-1)
+    for name, x in (("a", u), ("b", v)):
+        if x.shape not in ((3,), (4,)) or not np.all(np.isfinite(x)) or not np.linalg.norm(x[:3]) > 0:
+            raise ValueError(f"{name}: expected a finite plane [a, b, c, d] or a non-zero 3-vector, "
+                             f"got shape {x.shape}")
+    cos = abs(u[:3] @ v[:3]) / (np.linalg.norm(u[:3]) * np.linalg.norm(v[:3]))
+    return float(np.degrees(np.arccos(min(cos, 1.0))))
+
+
+# ----------------------------------------------------------------------------- the trace
+
+
+@dataclass(frozen=True)
+class RansacStep:
+    """One RANSAC iteration, as :func:`ransac_trace` records it.
+
+    iteration: 1, 2, ...  sample: (3,) int64 the sampled points, as flat
+    indices into the input's leading shape (row indices of an (N, 3) array;
+    ``np.unravel_index(sample, (H, W))`` gives the pixels of a point map).
+    plane: (4,) the hypothesis through them, or None when they were
+    collinear.  n_inliers: its inliers (0 without a plane).  best_plane,
+    best_inliers, best_iteration: the best hypothesis so far (the one with
+    the most inliers; the first one on a tie), after this step.  needed:
+    the iterations the stopping rule asks for after this step,
+    ``ransac_iterations(1 - best_inliers / n_points, probability)``
+    (inf until some hypothesis has inliers).  n_points: the valid points.
+    """
+
+    iteration: int
+    sample: np.ndarray
+    plane: np.ndarray | None
+    n_inliers: int
+    best_plane: np.ndarray | None
+    best_inliers: int
+    best_iteration: int
+    needed: float
+    n_points: int
+
+
+def _valid_points(points) -> tuple[np.ndarray, np.ndarray, tuple[int, ...]]:
+    """(M, 3) valid points, their (M,) flat indices into the leading shape, the leading shape."""
+    arr = _point_array(points)
+    lead = arr.shape[:-1]
+    flat = arr.reshape(-1, 3)
+    idx = np.flatnonzero(np.all(np.isfinite(flat), axis=1))
+    if len(idx) < 3:
+        raise ValueError(f"points: a plane needs at least 3 valid (finite) points, got {len(idx)}")
+    return flat[idx], idx, lead
+
+
+def ransac_trace(points, threshold_m: float = 0.01, iterations: int = 20, seed=0, probability: float = 0.999,
+                 stop_early: bool = False) -> list[RansacStep]:
+    """Run RANSAC for a plane one iteration at a time and record every step.
+
+    points: (N, 3) float metres or an (H, W, 3) point map; rows with a NaN
+    (missing depth) are left out.  threshold_m: a point is an inlier when
+    its distance to the plane is below this.  iterations: how many
+    hypotheses to draw.  seed: int or ``numpy.random.Generator``.
+    probability: the wanted chance of drawing at least one all-inlier
+    sample, for the stopping rule.  stop_early: stop once the stopping rule
+    is met (after ``needed`` iterations), as ``fit_plane_ransac`` does;
+    False (default) runs all ``iterations``, to see what more would bring.
+
+    Each iteration:
+
+    1. draws 3 of the valid points, ``rng.integers(0, M, size=3)`` with
+       ``rng = np.random.default_rng(seed)``: the same draws, in the same
+       order, as ``fit_plane_ransac`` with that seed (when it scores every
+       point, i.e. M <= its ``score_points``, 100 000 by default);
+    2. takes the plane through them (:func:`plane_from_points`);
+    3. counts its inliers among all valid points, ``|distance| <
+       threshold_m`` (:func:`signed_distance`);
+    4. keeps it if it has more inliers than the best so far, and updates
+       the iterations needed, ``N = log(1 - p) / log(1 - w^3)`` with w the
+       best inlier ratio (:func:`course_lib.segmentation.ransac_iterations`).
+
+    ``fit_plane_ransac`` then refits the best plane by least squares on its
+    inliers (:func:`least_squares_plane`); the trace stops before that.
+    This loop is for reading and for a few dozen iterations (each costs
+    one pass over the points); ``fit_plane_ransac`` is the fast one.
+
+    Returns a list of :class:`RansacStep`, one per iteration run.
+
+    >>> rng = np.random.default_rng(0)
+    >>> table = np.c_[rng.uniform(-1, 1, (300, 2)), np.full(300, 0.8)]
+    >>> clutter = rng.uniform([-1, -1, 0.3], [1, 1, 0.7], (100, 3))
+    >>> steps = ransac_trace(np.r_[table, clutter], threshold_m=0.01, iterations=10)
+    >>> [s.best_inliers for s in steps][-1], (np.round(steps[-1].best_plane, 6) + 0.0).tolist()
+    (300, [0.0, 0.0, -1.0, 0.8])
+    >>> all(a.best_inliers <= b.best_inliers for a, b in zip(steps, steps[1:]))   # never gets worse
+    True
+    """
+    thr = _check_threshold(threshold_m)
+    n_iter = check_int(iterations, "iterations", low=1)
+    probability = float(probability)
+    if not 0 < probability < 1:
+        raise ValueError(f"probability: expected a number in (0, 1), got {probability!r}")
+    pts, flat_idx, _ = _valid_points(points)
+    n = len(pts)
+    rng = np.random.default_rng(seed)
+
+    steps: list[RansacStep] = []
+    best_plane, best_count, best_it, needed = None, 0, 0, float("inf")
+    for it in range(1, n_iter + 1):
+        pick = rng.integers(0, n, size=3)  # step 1: three random points
+        plane = plane_from_points(pts[pick])  # step 2: the plane through them
+        count = 0
+        if plane is not None:  # step 3: its inliers among all the points
+            count = int(np.count_nonzero(np.abs(pts @ plane[:3] + plane[3]) < thr))
+        if count > best_count:  # step 4: keep the best, and update the stopping rule
+            best_plane, best_count, best_it = plane, count, it
+            needed = float(ransac_iterations(1.0 - best_count / n, probability))
+        steps.append(RansacStep(iteration=it, sample=flat_idx[pick], plane=plane, n_inliers=count,
+                                best_plane=best_plane, best_inliers=best_count, best_iteration=best_it,
+                                needed=needed, n_points=n))
+        if stop_early and it >= needed:
+            break
+    return steps
+
