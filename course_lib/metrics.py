@@ -17,18 +17,26 @@ see :mod:`course_lib.grasp`).  Extra columns, such as a score, are ignored.
 The IoU is exact (no rasterisation): each rectangle of ``a`` is clipped by
 the four half-planes of each rectangle of ``b`` (Sutherland-Hodgman), with all
 pairs clipped at once in numpy, and the area of the clipped polygon is taken
-with the shoelace formula.
+with the shoelace formula.  :func:`polygon_iou` is the same method written
+plainly, one pair of corner lists at a time, to read; the tests hold
+:func:`iou` to it.
+
+Rectangle sizes are bounded: w and h at most ``MAX_SIDE_PX`` (1e6 px, far
+beyond any camera image; an area of 1e200 px squared overflows float64, so
+larger sizes are a unit or parsing mistake and raise ValueError).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from course_lib.grasp import as_grasps
+from course_lib.grasp import as_grasps, to_corners
 
 __all__ = [
     "intersection_area",
     "iou",
+    "polygon_iou",
+    "MAX_SIDE_PX",
     "angle_diff",
     "grasp_correct",
     "evaluate",
@@ -43,6 +51,10 @@ DEFAULT_THRESHOLDS = {"jaccard": 0.25, "gt_overlap": 0.30}
 CURVE_IOU_THRESHOLDS = np.round(np.arange(0.20, 0.35 + 1e-9, 0.05), 2)
 CURVE_ANGLE_THRESHOLDS_DEG = np.array([10.0, 15.0, 20.0, 25.0, 30.0])
 
+# the largest rectangle side (w or h) in pixels: far beyond any image, and its area (1e12) is
+# far from float64's overflow (w * h of 1e200 px rectangles is inf, and their IoU would be NaN)
+MAX_SIDE_PX = 1e6
+
 # pairs clipped per numpy pass: bounds memory (about 60 floats per pair) and
 # keeps the working set near the CPU caches
 _CHUNK_PAIRS = 16384
@@ -52,10 +64,14 @@ _CHUNK_PAIRS = 16384
 
 
 def _rectangles(g, name: str) -> np.ndarray:
-    """Validated (N, 5) float64 grasps with non-negative w and h."""
+    """Validated (N, 5) float64 grasps with 0 <= w, h <= MAX_SIDE_PX."""
     g = as_grasps(g, name)[:, :5]
     if g.size and np.any(g[:, 2:4] < 0):
         raise ValueError(f"{name}: widths and heights (columns 2 and 3) must be >= 0")
+    if g.size and np.any(g[:, 2:4] > MAX_SIDE_PX):
+        big = float(g[:, 2:4].max())
+        raise ValueError(f"{name}: widths and heights (columns 2 and 3) must be at most MAX_SIDE_PX = "
+                         f"{MAX_SIDE_PX:g} px, got {big:g}; are the units pixels?")
     return g
 
 
@@ -223,6 +239,69 @@ def iou(a, b) -> np.ndarray:
     return np.clip(out, 0.0, 1.0)
 
 
+def _shoelace(polygon: list) -> float:
+    """Signed area of a polygon given as a list of (x, y) corners (positive for one winding, negative for the other)."""
+    return 0.5 * sum(x0 * y1 - x1 * y0 for (x0, y0), (x1, y1) in zip(polygon, polygon[1:] + polygon[:1]))
+
+
+def _clip(subject: list, clip: list) -> list:
+    """Sutherland-Hodgman: the part of the polygon ``subject`` inside the convex polygon ``clip``.
+
+    Both are lists of (x, y) corners in order.  The subject is cut by the
+    line of each edge a -> b of ``clip`` in turn, keeping the side the clip
+    polygon lies on (the sign of the cross product, for either winding).
+    """
+    winding = 1.0 if _shoelace(clip) > 0 else -1.0
+    out = list(subject)
+    for a, b in zip(clip, clip[1:] + clip[:1]):
+        points, out = out, []
+        for p, q in zip(points[-1:] + points[:-1], points):  # every edge p -> q of the polygon so far
+            sp, sq = winding * _cross(a, b, p), winding * _cross(a, b, q)  # > 0 inside, < 0 outside
+            if sq >= 0:
+                if sp < 0:  # coming in: the crossing point, then q
+                    out.append(_crossing(p, q, sp, sq))
+                out.append(q)
+            elif sp >= 0:  # going out: only the crossing point
+                out.append(_crossing(p, q, sp, sq))
+    return out
+
+
+def _cross(a, b, p) -> float:
+    """(b - a) x (p - a): positive on one side of the line a -> b, negative on the other, 0 on it."""
+    return (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0])
+
+
+def _crossing(p, q, sp: float, sq: float) -> tuple:
+    """The point where the edge p -> q crosses the line whose side values at p and q are sp and sq."""
+    t = sp / (sp - sq)
+    return (p[0] + t * (q[0] - p[0]), p[1] + t * (q[1] - p[1]))
+
+
+def polygon_iou(g, h) -> float:
+    """IoU of two grasp rectangles by clipping one polygon with the other: the readable reference.
+
+    g, h: one grasp each, ``[x, y, w, h, theta]`` (pixels, radians).  The
+    rectangle g's corners (:func:`course_lib.grasp.to_corners`) are clipped
+    by each edge of h (Sutherland-Hodgman), the shoelace formula gives the
+    area of what is left, and IoU = inter / (area g + area h - inter), 0 when
+    either rectangle has no area.  This is what :func:`iou` computes, for all
+    pairs at once and faster; the tests hold the two together.
+
+    >>> polygon_iou([0, 0, 10, 4, 0], [5, 0, 10, 4, 0])  # 20 / (40 + 40 - 20)
+    0.3333333333333333
+    """
+    g, h = _rectangles(g, "g"), _rectangles(h, "h")
+    if len(g) != 1 or len(h) != 1:
+        raise ValueError(f"g, h: expected one rectangle each, got {len(g)} and {len(h)}")
+    area_g, area_h = g[0, 2] * g[0, 3], h[0, 2] * h[0, 3]
+    if area_g == 0 or area_h == 0:
+        return 0.0
+    corners_g = [tuple(c) for c in to_corners(g)[0].tolist()]
+    corners_h = [tuple(c) for c in to_corners(h)[0].tolist()]
+    inter = abs(_shoelace(_clip(corners_g, corners_h)))
+    return float(min(max(inter / (area_g + area_h - inter), 0.0), 1.0))
+
+
 def angle_diff(a, b) -> np.ndarray:
     """Absolute angle differences of grasps, modulo pi, every a with every b.
 
@@ -243,13 +322,31 @@ def angle_diff(a, b) -> np.ndarray:
 # --------------------------------------------------------------------------- the rectangle metric
 
 
+def _real(value) -> float:
+    """float(value) for a real number (bools included, as before); NaN for anything else."""
+    if isinstance(value, (str, bytes)) or np.iscomplexobj(value):
+        return float("nan")
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return float("nan")
+
+
 def _check_criterion(criterion: str, iou_thr):
-    if criterion not in CRITERIA:
+    if not isinstance(criterion, str) or criterion not in CRITERIA:
         raise ValueError(f"criterion: expected one of {CRITERIA}, got {criterion!r}")
-    thr = DEFAULT_THRESHOLDS[criterion] if iou_thr is None else float(iou_thr)
+    thr = DEFAULT_THRESHOLDS[criterion] if iou_thr is None else _real(iou_thr)
     if not 0.0 <= thr <= 1.0:
         raise ValueError(f"iou_thr: expected a threshold in [0, 1], got {iou_thr!r}")
     return thr
+
+
+def _check_angle(angle_thr_deg) -> float:
+    """The angle threshold in radians; ValueError unless it is a finite number of degrees >= 0."""
+    deg = _real(angle_thr_deg)
+    if not (np.isfinite(deg) and deg >= 0):
+        raise ValueError(f"angle_thr_deg: expected a finite threshold in degrees >= 0, got {angle_thr_deg!r}")
+    return np.deg2rad(deg)
 
 
 def _overlap(pred: np.ndarray, gts: np.ndarray, criterion: str) -> np.ndarray:
@@ -276,7 +373,10 @@ def grasp_correct(pred, gts, iou_thr=None, angle_thr_deg=30.0, criterion="jaccar
       default 0.30 (Wang et al. 2016).
 
     ``iou_thr=None`` picks that criterion's default.  Returns (N,) bool; with
-    no ground truth nothing is correct.
+    no ground truth nothing is correct.  Raises ValueError naming the
+    argument for an unknown criterion, ``iou_thr`` outside [0, 1],
+    ``angle_thr_deg`` NaN, infinite or negative (a threshold that would
+    silently fail every prediction), or rectangles that :func:`iou` refuses.
 
     >>> gts = np.array([[50, 50, 40, 20, np.deg2rad(89)]])
     >>> pred = np.array([[52, 50, 40, 20, np.deg2rad(-89), 0.9],   # 2 deg apart
@@ -285,7 +385,7 @@ def grasp_correct(pred, gts, iou_thr=None, angle_thr_deg=30.0, criterion="jaccar
     array([ True, False])
     """
     thr = _check_criterion(criterion, iou_thr)
-    angle_thr = np.deg2rad(float(angle_thr_deg))
+    angle_thr = _check_angle(angle_thr_deg)
     pred, gts = _rectangles(pred, "pred"), _rectangles(gts, "gts")
     if len(pred) == 0 or len(gts) == 0:
         return np.zeros(len(pred), dtype=bool)
@@ -302,12 +402,28 @@ def _ground_truth(sample, i: int) -> np.ndarray:
 
 
 def _top_predictions(p, i: int, top_k: int) -> np.ndarray:
-    if p is None or np.size(p) == 0:  # no predictions for this image
+    try:
+        empty = p is None or np.size(p) == 0  # no predictions for this image
+    except ValueError:  # a ragged list: as_grasps below says so, naming the entry
+        empty = False
+    if empty:
         return np.zeros((0, 5))
     p = as_grasps(p, f"predictions[{i}]")
-    if p.shape[1] >= 6 and len(p) > 1 and np.any(np.diff(p[:, 5]) > 0):
-        raise ValueError(f"predictions[{i}]: scored predictions must be sorted best first (score column 5 non-increasing)")
+    if p.shape[1] >= 6:
+        if not np.all(np.isfinite(p[:, 5])):  # NaN compares False and would pass the order check
+            raise ValueError(f"predictions[{i}]: scores (column 5) must be finite")
+        if len(p) > 1 and np.any(np.diff(p[:, 5]) > 0):
+            raise ValueError(f"predictions[{i}]: scored predictions must be sorted best first (score column 5 non-increasing)")
     return _rectangles(p[:top_k], f"predictions[{i}]")
+
+
+def _as_list(items, name: str) -> list:
+    if isinstance(items, (dict, str, bytes)) or items is None:
+        raise ValueError(f"{name}: expected a list with one entry per image, got {type(items).__name__}")
+    try:
+        return list(items)
+    except TypeError:
+        raise ValueError(f"{name}: expected a list with one entry per image, got {type(items).__name__}") from None
 
 
 def evaluate(predictions, samples, top_k=1, iou_thr=None, angle_thr_deg=30.0, criterion="jaccard") -> dict:
@@ -332,8 +448,12 @@ def evaluate(predictions, samples, top_k=1, iou_thr=None, angle_thr_deg=30.0, cr
       ``'gt_overlap'``), ``'angle_thresholds_deg'`` (10, 15, 20, 25, 30) and
       ``'accuracy'`` of shape (4, 5).
 
-    Raises ValueError when the lengths differ, the lists are empty, top_k
-    is not a positive integer, or the criterion is unknown.
+    Raises ValueError (naming the argument, or the entry as
+    ``predictions[i]`` / ``samples[i]``) when the lengths differ, the lists
+    are empty, top_k is not a positive integer, the criterion is unknown,
+    ``iou_thr`` is not in [0, 1], ``angle_thr_deg`` is NaN, infinite or
+    negative, an entry holds anything but real numbers (complex numbers,
+    dicts), a score is not finite, or the scores are not sorted best first.
 
     >>> gts = [np.array([[50, 50, 40, 20, 0.0]]), np.array([[30, 30, 20, 10, 1.0]])]
     >>> preds = [np.array([[51, 50, 40, 20, 0.1, 0.9]]), np.zeros((0, 6))]
@@ -342,14 +462,14 @@ def evaluate(predictions, samples, top_k=1, iou_thr=None, angle_thr_deg=30.0, cr
     (0.5, array([ True, False]))
     """
     thr = _check_criterion(criterion, iou_thr)
+    angle_thr = _check_angle(angle_thr_deg)
     if isinstance(top_k, bool) or not isinstance(top_k, (int, np.integer)) or top_k < 1:
         raise ValueError(f"top_k: expected a positive integer, got {top_k!r}")
-    predictions, samples = list(predictions), list(samples)
+    predictions, samples = _as_list(predictions, "predictions"), _as_list(samples, "samples")
     if len(predictions) != len(samples):
         raise ValueError(f"predictions and samples: lengths differ ({len(predictions)} vs {len(samples)})")
     if not predictions:
         raise ValueError("predictions and samples: both empty, nothing to evaluate")
-    angle_thr = np.deg2rad(float(angle_thr_deg))
     iou_grid = CURVE_IOU_THRESHOLDS
     angle_grid = np.deg2rad(CURVE_ANGLE_THRESHOLDS_DEG)
     per_image = np.zeros(len(samples), dtype=bool)

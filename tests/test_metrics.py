@@ -15,9 +15,11 @@ from course_lib.metrics import (
     angle_diff,
     evaluate,
     format_curve,
+    MAX_SIDE_PX,
     grasp_correct,
     intersection_area,
     iou,
+    polygon_iou,
 )
 
 FEW = settings(max_examples=60, deadline=None)
@@ -93,6 +95,40 @@ def test_iou_matches_shapely_near_identical(a, k, deltas, mask):
     b = a + np.array(deltas)[: len(a)] * np.array(mask) * 10.0**-k
     b[:, 2:4] = np.abs(b[:, 2:4])
     np.testing.assert_allclose(iou(a, b), shapely_iou(a, b), rtol=0, atol=1e-6)
+
+
+@SOME
+@given(grasp, grasp, st.tuples(*[st.floats(-1, 1)] * 5), st.one_of(st.none(), st.integers(0, 12)))
+def test_iou_matches_the_plain_polygon_clipping(a, b, delta, near):
+    """The vectorised IoU equals polygon_iou, the one-pair Sutherland-Hodgman written plainly.
+
+    With ``near`` = k, b is a moved by ``delta`` scaled by 10^-k (heavy overlap down to
+    near-identical boxes); with None, b is drawn on its own.
+    """
+    if near is not None:
+        b = a + np.array(delta) * [1.0, 1.0, 1.0, 1.0, 0.2] * 10.0 ** -near
+        b[2:4] = np.abs(b[2:4])
+    ref = polygon_iou(a, b)
+    assert 0.0 <= ref <= 1.0
+    assert iou(a, b)[0, 0] == pytest.approx(ref, rel=0, abs=1e-9)
+    inter = intersection_area(a, b)[0, 0]
+    union = a[2] * a[3] + b[2] * b[3] - inter
+    assert inter / union == pytest.approx(ref, rel=0, abs=1e-9)
+
+
+def test_polygon_iou_golden_and_errors():
+    """The hand-computed cases below, by the plain clipping: 1/3, 1/4, 1/sqrt(2), 0 apart, 0 for no area."""
+    assert polygon_iou([0, 0, 10, 4, 0], [5, 0, 10, 4, 0]) == pytest.approx(1 / 3, abs=1e-12)
+    assert polygon_iou([3, 7, 10, 4, 0], [3, 7, 10, 4, np.pi / 2]) == pytest.approx(0.25, abs=1e-12)
+    assert polygon_iou([0, 0, 2, 2, 0], [0, 0, 2, 2, np.pi / 4]) == pytest.approx(1 / np.sqrt(2), abs=1e-12)
+    assert polygon_iou([0, 0, 10, 4, 0], [30, 0, 10, 4, 0]) == 0.0
+    assert polygon_iou([0, 0, 0, 4, 0], [0, 0, 0, 4, 0]) == 0.0
+    # winding does not matter: the same box from corners given clockwise and counter-clockwise
+    assert polygon_iou([0, 0, 10, 4, 0.3], [0, 0, 10, 4, 0.3 + np.pi]) == pytest.approx(1.0, abs=1e-12)
+    with pytest.raises(ValueError, match="^g, h: expected one rectangle each"):
+        polygon_iou(np.zeros((2, 5)), [0, 0, 1, 1, 0])
+    with pytest.raises(ValueError, match="^h:"):
+        polygon_iou([0, 0, 1, 1, 0], [0, 0, -1, 1, 0])
 
 
 @SOME
@@ -244,6 +280,25 @@ def test_iou_empty_inputs():
     assert intersection_area(np.zeros((0, 5)), np.zeros((0, 5))).shape == (0, 0)
 
 
+def test_iou_of_huge_rectangles():
+    """Sizes up to MAX_SIDE_PX (1e6 px) work: a box with itself has IoU 1, shifted by half its width 1/3.
+    Beyond it (a 1e200 px box, whose area overflows to inf and whose IoU with itself came out 0)
+    is a ValueError naming the argument and the limit."""
+    big = np.array([[0.0, 0.0, MAX_SIDE_PX, MAX_SIDE_PX, 0.3]])
+    assert iou(big, big)[0, 0] == pytest.approx(1.0, abs=1e-12)
+    assert polygon_iou(big[0], big[0]) == pytest.approx(1.0, abs=1e-12)
+    half = big + [MAX_SIDE_PX / 2 * np.cos(0.3), -MAX_SIDE_PX / 2 * np.sin(0.3), 0, 0, 0]
+    assert iou(big, half)[0, 0] == pytest.approx(1 / 3, abs=1e-9)
+    huge = [[0.0, 0.0, 1e200, 1e200, 0.0]]
+    for fn in (iou, intersection_area):
+        with pytest.raises(ValueError, match=r"^a: .*MAX_SIDE_PX.*1e\+200"):
+            fn(huge, huge)
+        with pytest.raises(ValueError, match=r"^b: .*MAX_SIDE_PX"):
+            fn(big, [[0, 0, 1.0, 2 * MAX_SIDE_PX, 0]])
+    with pytest.raises(ValueError, match=r"^predictions\[0\]: .*MAX_SIDE_PX"):
+        evaluate([huge], [big])
+
+
 def test_iou_single_grasp_vectors():
     np.testing.assert_allclose(iou([0, 0, 10, 4, 0], [5, 0, 10, 4, 0]), [[1 / 3]], atol=1e-12)
 
@@ -360,6 +415,16 @@ def test_grasp_correct_bad_arguments():
         grasp_correct(GT, GT, criterion="dice")
     with pytest.raises(ValueError, match="iou_thr"):
         grasp_correct(GT, GT, iou_thr=1.5)
+    for bad in (float("nan"), np.inf, -1.0, -1e-9, 1j, "30", None, {}):
+        # NaN or a negative threshold made every prediction wrong (accuracy 0) without a word
+        with pytest.raises(ValueError, match="^angle_thr_deg: "):
+            grasp_correct(GT, GT, angle_thr_deg=bad)
+        with pytest.raises(ValueError, match="^angle_thr_deg: "):
+            evaluate([GT], [GT], angle_thr_deg=bad)
+    for bad in (float("nan"), 1j, {}, "0.25"):
+        with pytest.raises(ValueError, match="^iou_thr: "):
+            grasp_correct(GT, GT, iou_thr=bad)
+    assert grasp_correct(GT, GT, angle_thr_deg=0.0).tolist() == [False]  # 0 is allowed: nothing is < 0 deg
     with pytest.raises(ValueError, match="^pred:"):
         grasp_correct(np.zeros((2, 3)), GT)
     with pytest.raises(ValueError, match="^gts:"):
@@ -422,11 +487,20 @@ def test_evaluate_curve_shape_and_default_cell():
 
 
 @FEW
-@given(st.integers(0, 2**32 - 1), st.sampled_from(["jaccard", "gt_overlap"]), st.integers(1, 4))
-def test_evaluate_curve_monotone(seed, criterion, top_k):
+@given(st.integers(0, 2**32 - 1), st.sampled_from(["jaccard", "gt_overlap"]), st.integers(1, 4),
+       st.integers(0, len(CURVE_IOU_THRESHOLDS) - 1), st.integers(0, len(CURVE_ANGLE_THRESHOLDS_DEG) - 1))
+def test_evaluate_curve_monotone(seed, criterion, top_k, i, j):
     """Accuracy can only fall as the overlap threshold rises and only grow as the angle threshold rises.
 
-    The cells also agree with evaluate run at each pair of thresholds.
+    Every cell agrees with the rectangle metric at its pair of thresholds,
+    computed here from the pieces: the overlaps (iou, or intersection_area
+    over the ground-truth area) and angle_diff of every image's top_k
+    predictions with its ground truth, taken once; a cell counts the images
+    where some pair has overlap > thr and angle < ang.  One cell
+    (i, j), drawn with the example, is also checked against evaluate run at
+    that pair of thresholds, so over the examples evaluate's own
+    thresholded path meets every cell.  (Before, each example ran evaluate
+    21 times, 60 x 21 full evaluations; now it runs it twice.)
     """
     rng = np.random.default_rng(seed)
     n_img = 12
@@ -442,10 +516,26 @@ def test_evaluate_curve_monotone(seed, criterion, top_k):
     acc = r["curve"]["accuracy"]
     assert np.all(np.diff(acc, axis=0) <= 1e-12)
     assert np.all(np.diff(acc, axis=1) >= -1e-12)
-    for i, thr in enumerate(CURVE_IOU_THRESHOLDS):
-        for j, ang in enumerate(CURVE_ANGLE_THRESHOLDS_DEG):
-            cell = evaluate(preds, samples, top_k=top_k, iou_thr=thr, angle_thr_deg=ang, criterion=criterion)
-            assert acc[i, j] == pytest.approx(cell["accuracy"])
+    # the pieces: every top-k prediction against every ground truth in one call each, then per image its block
+    tops = [p[:top_k] for p in preds]
+    gts = [s["grasps"] for s in samples]
+    all_top, all_gt = np.concatenate(tops), np.concatenate(gts)
+    if criterion == "jaccard":
+        ov_all = iou(all_top, all_gt)
+    else:
+        ov_all = intersection_area(all_top, all_gt) / (all_gt[:, 2] * all_gt[:, 3])[None, :]
+    ad_all = np.rad2deg(angle_diff(all_top, all_gt))
+    r0, c0 = np.cumsum([0] + [len(t) for t in tops]), np.cumsum([0] + [len(g) for g in gts])
+    pieces = [(ov_all[r0[k]:r0[k + 1], c0[k]:c0[k + 1]], ad_all[r0[k]:r0[k + 1], c0[k]:c0[k + 1]]) for k in range(n_img)]
+    for a, thr in enumerate(CURVE_IOU_THRESHOLDS):
+        for b, ang in enumerate(CURVE_ANGLE_THRESHOLDS_DEG):
+            hits = [bool(np.any((ov > thr) & (ad < ang))) for ov, ad in pieces]
+            assert acc[a, b] == pytest.approx(np.mean(hits), abs=1e-12), (thr, ang)
+    # the headline accuracy is the cell of the criterion's default threshold and 30 deg
+    assert r["accuracy"] == pytest.approx(acc[list(CURVE_IOU_THRESHOLDS).index(r["iou_thr"]), 4])
+    cell = evaluate(preds, samples, top_k=top_k, iou_thr=CURVE_IOU_THRESHOLDS[i],
+                    angle_thr_deg=CURVE_ANGLE_THRESHOLDS_DEG[j], criterion=criterion)
+    assert acc[i, j] == pytest.approx(cell["accuracy"])
 
 
 def test_evaluate_bad_arguments():
@@ -465,6 +555,31 @@ def test_evaluate_bad_arguments():
         evaluate(unsorted, samples)
     with pytest.raises(ValueError, match=r"predictions\[1\]"):
         evaluate([preds[0], np.zeros((2, 3))], samples[:2])
+
+
+def test_evaluate_refuses_nan_scores_and_entries_that_are_not_numbers():
+    """A NaN score compares False and slipped through the 'sorted best first' check (here it hides
+    that 0.5 comes before 0.9); complex, dict and ragged entries raised TypeError or numpy's errors."""
+    preds, samples = _scene()
+    nan_score = preds[1].copy()
+    nan_score[1, 5] = np.nan
+    with pytest.raises(ValueError, match=r"^predictions\[1\]: scores \(column 5\) must be finite"):
+        evaluate([preds[0], nan_score, preds[2]], samples)
+    lone_nan = preds[0][:1].copy()
+    lone_nan[0, 5] = np.nan
+    with pytest.raises(ValueError, match=r"^predictions\[0\]: scores"):
+        evaluate([lone_nan], samples[:1])
+    for bad in ([[50, 50, 40, 20, 1j, 0.9]], np.array([[50, 50, 40, 20, 0, 0.9]], complex), {"grasps": 1},
+                [[50, 50, 40, 20, {}]], [[50, 50, 40, 20, 0], [1, 2]]):
+        with pytest.raises(ValueError, match=r"^predictions\[0\]: "):
+            evaluate([bad], samples[:1])
+        with pytest.raises(ValueError, match=r"^samples\[0\]: "):
+            evaluate(preds[:1], [bad])
+        with pytest.raises(ValueError, match=r"^pred: "):
+            grasp_correct(bad, GT)
+    for bad in (None, 3, {"a": 1}):
+        with pytest.raises(ValueError, match="^predictions: expected a list"):
+            evaluate(bad, samples)
 
 
 def test_format_curve_shows_grid():
