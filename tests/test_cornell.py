@@ -267,11 +267,21 @@ def test_depth_from_pcd_count_field(tmp_path):
     np.testing.assert_allclose(cornell.depth_from_pcd(p, shape=(1, 2), inpaint=False), [[0, 2.0]])
 
 
-def test_load_depth_maps_invalid_to_zero(tmp_path):
-    d = np.array([[0.5, np.nan], [-1.0, np.inf]], np.float32)
+def test_load_depth_maps_nan_and_inf_to_zero(tmp_path):
+    d = np.array([[0.5, np.nan], [0.0, np.inf]], np.float32)
     p = tmp_path / "pcd0000d.tiff"
     tifffile.imwrite(p, d)
     np.testing.assert_array_equal(cornell.load_depth(p), [[0.5, 0], [0, 0]])
+
+
+@pytest.mark.parametrize("bad", [-1.0, -1e-3, 10.5, 1e30, 5e29])
+def test_load_depth_rejects_implausible_values(tmp_path, bad):
+    """RULES decision 2: a finite depth outside 0-10 m in a file is corrupt or not metres (it used to become 0)."""
+    d = np.array([[0.5, np.nan], [bad, 0.7]], np.float32)
+    p = tmp_path / "pcd0000d.tiff"
+    tifffile.imwrite(p, d)
+    with pytest.raises(ValueError, match=r"pcd0000d\.tiff: depth .* at \(row 1, col 0\) .*0 <= d <= 10\.0 m"):
+        cornell.load_depth(p)
 
 
 def test_load_depth_rejects_integer_tiff(tmp_path):
@@ -446,7 +456,7 @@ def test_save_sample_refuses_duplicate_elsewhere(tmp_path):
         (lambda s: s.pop("K"), r"missing 'K'"),
         (lambda s: s.update(rgb=s["rgb"].astype(np.float32)), r"sample\['rgb'\]"),
         (lambda s: s.update(depth=s["depth"][:, :-1]), r"sample\['depth'\]: shape"),
-        (lambda s: s["depth"].__setitem__((0, 0), np.nan), r"sample\['depth'\]: contains NaN"),
+        (lambda s: s["depth"].__setitem__((0, 0), np.nan), r"sample\['depth'\]: nan at \(row 0, col 0\)"),
         (lambda s: s.update(grasps=[[1, 2, 3]]), r"sample\['grasps'\]"),
         (lambda s: s["objects"][1].update(id=3), r"sample\['objects'\]\[1\]\['id'\]: id 3 is used twice"),
         (lambda s: s["objects"][0].update(id=0), r"sample\['objects'\]\[0\]\['id'\]: 0 is not in"),

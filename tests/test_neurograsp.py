@@ -184,7 +184,7 @@ def test_sequence_round_trip(tmp_path):
         assert np.all(np.minimum(d, np.pi - d) < 2e-3)
         m = s["meta"]
         assert (m["frame"], m["index"], m["source"], m["light"], m["seed"]) == (k, k, "neurograsp", "dark", 1)
-        assert m["sensor_size"] == (10, 12) and m["depth_missing"] is False
+        assert m["sensor_size"] == (10, 12) and m["depth_missing"] == 0
         assert s["events"].dtype == EVENT_DTYPE
 
 
@@ -227,7 +227,7 @@ def test_sequence_without_depth_and_overwrite(tmp_path):
         neurograsp.save_sequence(tmp_path, frames, t_us, labels, ev)
     neurograsp.save_sequence(tmp_path, frames, t_us, labels, ev, overwrite=True)
     s = next(neurograsp.load_sequence(tmp_path))
-    assert s["meta"]["depth_missing"] is True and s["depth"].dtype == np.float32
+    assert s["meta"]["depth_missing"] == 10 * 12 and s["depth"].dtype == np.float32  # every pixel
     assert s["depth"].shape == (10, 12) and not s["depth"].any()
     assert not any((tmp_path / "depth").glob("*.tiff"))  # stale depth removed
 

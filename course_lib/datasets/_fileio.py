@@ -7,20 +7,30 @@ TIFFs without the optional ``imagecodecs`` package that tifffile needs for
 them; tifffile is the fallback reader for what OpenCV cannot open.
 
 Every reader raises FileNotFoundError naming a missing file and ValueError
-naming a file it cannot use; every writer refuses to replace an existing file
-unless ``overwrite=True`` (FileExistsError).
+naming a file it cannot use (and the line, for text files); every writer
+refuses to replace an existing file unless ``overwrite=True``
+(FileExistsError).  Arrays are checked with ``course_lib.checks``.
+
+Depth read from a file follows one rule (``read_depth_tiff``): NaN and inf
+are missing readings, set to 0.0 and counted (the loaders report the count
+as ``meta['depth_missing']``); a finite value below 0 or above
+``checks.MAX_DEPTH_M`` (10 m) means the file is corrupt or not in metres,
+and raises ValueError naming the file and the plausible range.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import re
 import warnings
 from pathlib import Path
 from typing import Iterable
 
 import cv2
 import numpy as np
+
+from course_lib import checks
 
 __all__ = [
     "check_writable",
@@ -37,9 +47,12 @@ __all__ = [
     "load_table",
     "data_line_number",
     "pinhole_K",
-    "check_K",
-    "check_depth",
-    "check_rgb",
+    "K_matrix",
+    "read_depth_tiff",
+    "depth_from_file",
+    "rects_from_corners",
+    "RECT_ANGLE_TOL_DEG",
+    "RECT_SIDE_TOL",
 ]
 
 
@@ -57,38 +70,10 @@ def _must_exist(path: Path) -> None:
         raise FileNotFoundError(f"{path}: no such file")
 
 
-def check_rgb(rgb, name: str = "rgb") -> np.ndarray:
-    """(H, W, 3) uint8 or ValueError naming ``name``."""
-    arr = np.asarray(rgb)
-    if arr.ndim != 3 or arr.shape[2] != 3 or arr.dtype != np.uint8:
-        raise ValueError(f"{name}: expected an (H, W, 3) uint8 RGB image, got shape {arr.shape} dtype {arr.dtype}")
-    return arr
-
-
-def check_depth(depth, shape: tuple[int, int] | None = None, name: str = "depth") -> np.ndarray:
-    """(H, W) float32 metres, finite and >= 0, or ValueError naming ``name``.
-
-    Any float dtype is accepted and cast to float32; ``shape`` (H, W) is checked when given.
-    """
-    arr = np.asarray(depth)
-    if arr.ndim != 2 or not np.issubdtype(arr.dtype, np.floating):
-        raise ValueError(f"{name}: expected an (H, W) float array of metres, got shape {arr.shape} dtype {arr.dtype}")
-    if shape is not None and arr.shape != tuple(shape):
-        raise ValueError(f"{name}: shape {arr.shape} does not match the image shape {tuple(shape)}")
-    arr = arr.astype(np.float32, copy=False)
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name}: contains NaN or inf; use 0.0 for a missing reading")
-    if np.any(arr < 0):
-        raise ValueError(f"{name}: contains negative depths; use 0.0 for a missing reading")
-    return arr
-
-
-def check_K(K, name: str = "K") -> np.ndarray:
-    """3x3 finite float64 intrinsics or ValueError naming ``name``."""
-    arr = np.asarray(K, dtype=np.float64)
-    if arr.shape != (3, 3) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name}: expected a finite 3x3 intrinsics matrix, got shape {arr.shape}")
-    return arr
+def K_matrix(K, name: str = "K") -> np.ndarray:
+    """3x3 float64 copy of a pinhole intrinsics matrix checked by ``checks.check_K`` (ValueError naming ``name``)."""
+    checks.check_K(K, name)
+    return np.array(K, dtype=np.float64)
 
 
 def pinhole_K(width: int, height: int, hfov_deg: float) -> np.ndarray:
@@ -121,7 +106,7 @@ def read_rgb(path: os.PathLike | str) -> np.ndarray:
 def write_rgb(path: os.PathLike | str, rgb, overwrite: bool = False) -> Path:
     """Write an (H, W, 3) uint8 RGB image losslessly (PNG); returns the path."""
     path = Path(path)
-    rgb = check_rgb(rgb)
+    rgb = checks.check_rgb(rgb)
     check_writable([path], overwrite)
     path.parent.mkdir(parents=True, exist_ok=True)
     if not cv2.imwrite(str(path), np.ascontiguousarray(rgb[..., ::-1])):
@@ -152,6 +137,49 @@ def read_float_tiff(path: os.PathLike | str) -> np.ndarray:
     if not np.issubdtype(img.dtype, np.floating):
         raise ValueError(f"{path}: expected a float depth image in metres, got dtype {img.dtype}")
     return img.astype(np.float32, copy=False)
+
+
+def depth_from_file(values, path: os.PathLike | str, missing=None) -> tuple[np.ndarray, int]:
+    """Apply the depth-file rule to an array read from ``path``: ``(depth (H, W) float32, n_missing)``.
+
+    NaN and inf become 0.0 (missing) and are counted, as are the pixels of
+    the optional bool ``missing`` mask (a format's own sentinel, e.g.
+    Jacquard stereo's -1); a finite value < 0 or > ``checks.MAX_DEPTH_M``
+    elsewhere raises ValueError naming the file, the pixel and the plausible
+    range.  ``n_missing`` counts only the readings set to 0.0 here (zeros
+    already in the file are missing too, but were stored as such).
+    """
+    with np.errstate(over="ignore", invalid="ignore"):
+        depth = np.asarray(values).astype(np.float32, copy=True)
+    gone = ~np.isfinite(depth)
+    if missing is not None:
+        gone |= missing
+    n_missing = int(gone.sum())
+    if n_missing:
+        depth[gone] = 0.0
+    bad = (depth < 0) | (depth > checks.MAX_DEPTH_M)
+    if bad.any():
+        r, c = np.unravel_index(int(np.flatnonzero(bad)[0]), bad.shape)
+        raise ValueError(
+            f"{path}: depth {float(np.asarray(values)[r, c]):g} at (row {r}, col {c}) is outside the plausible "
+            f"range 0 <= d <= {checks.MAX_DEPTH_M} m; the file is corrupt or not in metres (NaN/inf mark a missing "
+            "reading)"
+        )
+    return depth, n_missing
+
+
+def read_depth_tiff(path: os.PathLike | str, shape: tuple[int, int] | None = None, missing_value=None) -> tuple[np.ndarray, int]:
+    """``(depth (H, W) float32 metres, n_missing)`` from a float TIFF, by the depth-file rule (``depth_from_file``).
+
+    shape: the RGB image's (H, W), checked when given (ValueError naming the
+    file).  missing_value: a format's "no reading" code (e.g. -1), counted as
+    missing like NaN.
+    """
+    raw = read_float_tiff(path)
+    if shape is not None and raw.shape != tuple(shape):
+        raise ValueError(f"{path}: depth shape {raw.shape} does not match the RGB image shape {tuple(shape)}")
+    sentinel = None if missing_value is None else raw == np.float32(missing_value)
+    return depth_from_file(raw, path, sentinel)
 
 
 def write_float_tiff(path: os.PathLike | str, img, overwrite: bool = False) -> Path:
@@ -229,15 +257,29 @@ def to_jsonable(obj, where: str = "meta"):
 
 
 def read_json(path: os.PathLike | str) -> dict:
-    """A JSON object from ``path``; ValueError naming the file and line when it is not valid JSON."""
+    """A JSON object from ``path`` (UTF-8), or ValueError naming the file (and the line when it has one).
+
+    Refused, each with the file named: text that is not UTF-8 (e.g. UTF-16),
+    invalid JSON, nesting too deep for the parser, an integer of more than
+    4300 digits, and a top level that is not an object.  (A big int that
+    parses is left to the reader of that key: ``checks`` refuses it there.)
+    """
     path = Path(path)
     _must_exist(path)
     try:
-        out = json.loads(path.read_text(encoding="utf-8"))
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not UTF-8 text (byte {exc.start}); JSON files must be UTF-8") from None
+    try:
+        out = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise ValueError(f"{path}, line {exc.lineno}: invalid JSON ({exc.msg})") from exc
+        raise ValueError(f"{path}, line {exc.lineno}: invalid JSON ({exc.msg})") from None
+    except RecursionError:
+        raise ValueError(f"{path}: JSON nested too deeply to read") from None
+    except ValueError as exc:  # e.g. "Exceeds the limit (4300 digits) for integer string conversion"
+        raise ValueError(f"{path}: unreadable JSON value ({exc})") from None
     if not isinstance(out, dict):
-        raise ValueError(f"{path}: expected a JSON object at the top level")
+        raise ValueError(f"{path}: expected a JSON object at the top level, got a {type(out).__name__}")
     return out
 
 
@@ -294,8 +336,24 @@ def data_line_number(path: os.PathLike | str, row: int, skip: int = 0) -> int:
     return -1
 
 
+def _strict_int(token: str) -> int:
+    if not _INT_TOKEN.fullmatch(token):
+        raise ValueError(token)
+    return int(token)
+
+
+def _strict_float(token: str) -> float:
+    if not token.isascii() or "_" in token:
+        raise ValueError(token)
+    return float(token)
+
+
+_INT_TOKEN = re.compile(r"[+-]?[0-9]+")
+
+
 def _first_bad_line(path, ncols: int, integer: bool, skip: int) -> tuple[int, str]:
-    parse = int if integer else float
+    """(line, why) of the first line np.loadtxt would refuse; (-1, '') when none is found."""
+    parse = _strict_int if integer else _strict_float
     kind = "integers" if integer else "numbers"
     with open(path, encoding="utf-8", errors="replace") as fh:
         for lineno, line in enumerate(fh, start=1):
@@ -308,10 +366,13 @@ def _first_bad_line(path, ncols: int, integer: bool, skip: int) -> tuple[int, st
             if len(parts) != ncols:
                 return lineno, f"expected {ncols} fields, got {len(parts)}: {text[:80]!r}"
             try:
-                [parse(p) for p in parts]
+                vals = [parse(p) for p in parts]
             except ValueError:
                 return lineno, f"expected {ncols} {kind}: {text[:80]!r}"
-    return -1, "unreadable"
+            big = [v for v in vals if integer and not -2**63 <= v < 2**63]
+            if big:
+                return lineno, f"the integer {str(big[0])[:40]} does not fit in 64 bits"
+    return -1, ""
 
 
 def load_table(path: os.PathLike | str, ncols: int, dtype=np.float64, skip: int = 0) -> np.ndarray:
@@ -330,11 +391,137 @@ def load_table(path: os.PathLike | str, ncols: int, dtype=np.float64, skip: int 
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)  # "input contained no data"
             data = np.loadtxt(path, dtype=dtype, skiprows=skip, ndmin=2, comments="#")
-    except ValueError:
+    except ValueError as exc:  # also UnicodeDecodeError, a ValueError: the Python pass reads with replacement
         lineno, why = _first_bad_line(path, ncols, integer, skip)
+        if lineno < 0:
+            raise ValueError(f"{path}: not a table of {ncols} numbers a line ({str(exc)[:120]})") from None
         raise ValueError(f"{path}, line {lineno}: {why}") from None
     if data.size == 0:
         return np.zeros((0, ncols), dtype=dtype)
     if data.shape[1] != ncols:
         raise ValueError(f"{path}, line {data_line_number(path, 0, skip)}: expected {ncols} fields, got {data.shape[1]}")
     return data
+
+
+# --------------------------------------------------------------------------- corner rectangles
+
+RECT_ANGLE_TOL_DEG = 5.0
+"""How far (degrees) a corner of a labelled rectangle may be from 90 degrees."""
+
+RECT_SIDE_TOL = (0.05, 1.0)
+"""How much opposite sides of a labelled rectangle may differ: 5 % of the longer, or 1 px, whichever is more."""
+
+MIN_SIDE_PX = 0.01
+"""A rectangle with a side shorter than this (pixels) is zero-size: dropped and counted, like a NaN one."""
+
+
+def rects_from_corners(path, corners: np.ndarray, first_lines: np.ndarray, per_line: int = 4) -> np.ndarray:
+    """(N, 5) grasps ``[x, y, w, h, theta]`` from the (N, 4, 2) corners read from the file ``path``.
+
+    The rule for every corner file (Cornell ``cpos``/``cneg``, NeuroGrasp
+    labels), p0 -> p1 the opening edge, either winding:
+
+    * a rectangle with a NaN or inf corner, or a zero-size one (a side under
+      ``MIN_SIDE_PX`` = 0.01 px), is dropped; one UserWarning per file gives
+      the counts (real Cornell files have NaN rows);
+    * a corner beyond ``checks.MAX_PIXELS`` (1e6 px), or four corners that
+      are not a rectangle (a corner more than ``RECT_ANGLE_TOL_DEG`` = 5
+      degrees from square, or opposite sides differing by more than 5 % of
+      the longer or 1 px, whichever is more) raise ValueError naming the
+      file and the rectangle's first line: such a file is corrupt or its
+      lines are out of step.
+
+    first_lines: (N,) the 1-based line of each rectangle's first corner;
+    per_line: corners per line (4 for NeuroGrasp's one-rectangle lines, where
+    the line named is the rectangle's line).
+    """
+    from course_lib.grasp import from_corners  # here, not at import: grasp imports nothing of ours
+
+    corners = np.asarray(corners, dtype=np.float64).reshape(-1, 4, 2)
+    n = len(corners)
+    finite = np.all(np.isfinite(corners), axis=(1, 2))
+    with np.errstate(invalid="ignore"):
+        huge = finite & np.any(np.abs(corners) > checks.MAX_PIXELS, axis=(1, 2))
+    if huge.any():
+        i = int(np.flatnonzero(huge)[0])
+        raise ValueError(f"{path}, line {int(first_lines[i])}: a corner is beyond {checks.MAX_PIXELS:g} px: "
+                         f"{corners[i].tolist()}")
+    c = np.where(finite[:, None, None], corners, 0.0)
+    edges = np.roll(c, -1, axis=1) - c  # e_k = p_{k+1} - p_k
+    sides = np.hypot(edges[..., 0], edges[..., 1])  # (N, 4)
+    zero = finite & (sides.min(axis=1) < MIN_SIDE_PX)
+    keep = finite & ~zero
+    if keep.any():
+        e, s = edges[keep], sides[keep]
+        cos = np.abs(np.sum(e * np.roll(e, -1, axis=1), axis=2)) / (s * np.roll(s, -1, axis=1))
+        rel, px = RECT_SIDE_TOL
+        diff = np.abs(s[:, :2] - s[:, 2:])
+        allowed = np.maximum(rel * np.maximum(s[:, :2], s[:, 2:]), px)
+        skew = np.any(cos > np.sin(np.radians(RECT_ANGLE_TOL_DEG)), axis=1) | np.any(diff > allowed, axis=1)
+        if skew.any():
+            j = int(np.flatnonzero(skew)[0])
+            i = int(np.flatnonzero(keep)[j])
+            angle = float(np.degrees(np.arcsin(min(1.0, cos[j].max()))))
+            raise ValueError(
+                f"{path}, line {int(first_lines[i])}: these four corners are not a rectangle (a corner is "
+                f"{angle:.1f} deg off square; sides {np.round(s[j], 2).tolist()} px); the tolerance is "
+                f"{RECT_ANGLE_TOL_DEG:g} deg and opposite sides within {rel:.0%} or {px:g} px"
+            )
+    dropped = n - int(keep.sum())
+    if dropped:
+        parts = []
+        if (~finite).any():
+            parts.append(f"{int((~finite).sum())} with NaN corners")
+        if zero.any():
+            parts.append(f"{int(zero.sum())} of zero size (a side under {MIN_SIDE_PX:g} px)")
+        warnings.warn(f"{path}: dropped {dropped} of {n} rectangles: {' and '.join(parts)}", stacklevel=3)
+    if not keep.any():
+        return np.zeros((0, 5))
+    return checks.check_grasps(from_corners(corners[keep]), name=str(path))
+
+
+# --------------------------------------------------------------------------- GraspLab builds
+
+BUILD_GENERATOR = "course_lib.datasets.synthetic"  # the "generator" a synthetic build writes into manifest.json
+_NAMED_SIZES = ("tiny", "small", "full")
+
+
+def finish_command(root: os.PathLike | str, manifest: dict) -> str:
+    """The ``python -m course_lib data ...`` command that finishes (resumes) the build in ``root``.
+
+    >>> finish_command("data/generated/small", {"size": "small", "n": 1000, "seed": 0, "sequences": []})
+    'python -m course_lib data --size small --out data/generated --seed 0 --sequences 0'
+    """
+    root = Path(root)
+    size, n, seed = manifest.get("size"), manifest.get("n"), manifest.get("seed", 0)
+    seqs = manifest.get("sequences")
+    if size in _NAMED_SIZES and root.name == size:
+        where = f"--size {size} --out {root.parent}"
+    else:
+        where = f"--size {n} --out {root}"
+    more = f" --sequences {len(seqs)}" if isinstance(seqs, list) else ""
+    return f"python -m course_lib data {where} --seed {seed}{more}"
+
+
+def build_manifest(root: os.PathLike | str, require_complete: bool = True) -> dict | None:
+    """The ``manifest.json`` of the GraspLab synthetic build in ``root``, or None when ``root`` is not one.
+
+    A ``manifest.json`` whose "generator" is not ``course_lib.datasets.synthetic``
+    (a user's own file) means "not a build" (None).  With
+    ``require_complete``, a build whose status is not 'complete' (it was
+    interrupted, or is still being written) raises ValueError naming the
+    manifest and the command that finishes it.  A manifest that cannot be
+    read raises ValueError naming it (``read_json``).
+    """
+    path = Path(root) / "manifest.json"
+    if not path.is_file():
+        return None
+    doc = read_json(path)
+    if doc.get("generator") != BUILD_GENERATOR:
+        return None
+    if require_complete and doc.get("status") != "complete":
+        raise ValueError(
+            f"{path}: this GraspLab build is incomplete (status {str(doc.get('status'))[:40]!r}, it was interrupted "
+            f"or is still being written); finish it with `{finish_command(root, doc)}` (it resumes where it stopped)"
+        )
+    return doc

@@ -38,8 +38,9 @@ from typing import Iterator, Sequence
 import cv2
 import numpy as np
 
+from course_lib import checks
 from course_lib.datasets import _fileio as _io
-from course_lib.grasp import as_grasps, from_corners, to_corners
+from course_lib.grasp import as_grasps, to_corners
 
 __all__ = [
     "CORNELL_K",
@@ -70,7 +71,7 @@ _KINDS = {
 _NAME = re.compile(r"^pcd(\d{4,})(r\.png|d\.tiff|cpos\.txt|cneg\.txt|mask\.png|meta\.json|\.txt)$")
 _SUFFIX = {kind: suffix for suffix, kind in _KINDS.items()}
 _PCD_KEYS = ("VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT", "POINTS", "DATA")
-_DERIVED_META = ("index", "paths", "depth_source")  # set by load_sample, not stored
+_DERIVED_META = ("index", "paths", "depth_source", "depth_missing")  # set by load_sample, not stored
 
 
 # --------------------------------------------------------------------------- rectangles
@@ -81,14 +82,24 @@ def load_rects(path: os.PathLike | str, one_based: bool = False) -> np.ndarray:
 
     path: a text file of 4 lines ``x y`` (pixels) per rectangle, p0 -> p1 the
     opening edge; blank lines are ignored.  Rectangles of either winding are
-    read correctly.  A rectangle with a NaN (or inf) corner is dropped, with
-    one warning giving the count and the file.  one_based: subtract 1 from
-    every coordinate (for files written with 1-based pixel indices).
+    read correctly.  one_based: subtract 1 from every coordinate (for files
+    written with 1-based pixel indices).
 
     Returns (N, 5) float64 ``[x, y, w, h, theta]`` (see ``course_lib.grasp``);
-    an empty file gives (0, 5).  A line that is not two numbers raises
-    ValueError naming the file and line; so does a line count that is not a
-    multiple of 4 (naming the file and the count).
+    an empty file gives (0, 5).  Each rectangle is sanity-checked
+    (``_fileio.rects_from_corners``; GraspLab's rule, the dataset states none):
+
+    * dropped, with one warning per file giving the counts: a rectangle with
+      a NaN or inf corner (real files have such rows), or of zero size (a
+      side under 0.01 px);
+    * ValueError naming the file and the rectangle's first line: a corner
+      beyond 1e6 px, or corners that are not a rectangle: a corner more than
+      5 degrees from square, or opposite sides differing by more than 5 % of
+      the longer or 1 px (whichever is more).
+
+    A line that is not two numbers raises ValueError naming the file and
+    line; so does a line count that is not a multiple of 4 (naming the file
+    and the count).
 
     >>> import tempfile, pathlib
     >>> p = pathlib.Path(tempfile.mkdtemp()) / "pcd0000cpos.txt"
@@ -96,23 +107,15 @@ def load_rects(path: os.PathLike | str, one_based: bool = False) -> np.ndarray:
     >>> load_rects(p)
     array([[10., 20.,  4.,  2.,  0.]])
     """
-    values, _ = _io.read_float_rows(path, 2)
+    values, lines = _io.read_float_rows(path, 2)
     if len(values) % 4:
         raise ValueError(
             f"{path}: {len(values)} corner lines is not a multiple of 4 (a rectangle is 4 lines of 'x y')"
         )
     corners = values.reshape(-1, 4, 2)
-    bad = ~np.all(np.isfinite(corners), axis=(1, 2))
-    if bad.any():
-        warnings.warn(
-            f"{path}: dropped {int(bad.sum())} of {len(corners)} rectangles with NaN corners", stacklevel=2
-        )
-        corners = corners[~bad]
     if one_based:
         corners = corners - 1.0
-    if len(corners) == 0:
-        return np.zeros((0, 5))
-    return from_corners(corners)
+    return _io.rects_from_corners(path, corners, lines[::4])
 
 
 def save_rects(path: os.PathLike | str, g, overwrite: bool = False) -> Path:
@@ -149,13 +152,13 @@ def save_rects(path: os.PathLike | str, g, overwrite: bool = False) -> Path:
 def load_depth(path: os.PathLike | str) -> np.ndarray:
     """(H, W) float32 depth in metres from a float TIFF such as ``pcdXXXXd.tiff``.
 
-    NaN, inf and negative values become 0.0 (missing), the DESIGN convention.
+    The depth-file rule (``_fileio.read_depth_tiff``): NaN and inf are
+    missing readings and become 0.0 (``load_sample`` counts them in
+    ``meta['depth_missing']``); a finite value below 0 or above 10 m
+    (``checks.MAX_DEPTH_M``) raises ValueError naming the file and the
+    plausible range, since the file is then corrupt or not in metres.
     """
-    depth = _io.read_float_tiff(path)
-    bad = ~np.isfinite(depth) | (depth < 0)
-    if bad.any():
-        depth = np.where(bad, np.float32(0), depth)
-    return depth
+    return _io.read_depth_tiff(path)[0]
 
 
 def _read_pcd_header(path: Path) -> tuple[dict[str, int], int, int | None]:
@@ -247,10 +250,14 @@ def depth_from_pcd(path: os.PathLike | str, shape: tuple[int, int] = CORNELL_SHA
     GG-CNN) they are filled by ``cv2.inpaint`` (Navier-Stokes, radius 1) on
     the image scaled into [0, 1]; measured pixels keep their values.
 
+    A point with a NaN or inf coordinate is a missing reading (its pixel
+    stays a hole, counted by ``load_sample`` in ``meta['depth_missing']``).
+
     Raises ValueError naming the file and line for a bad header (no FIELDS,
     no x y z index, DATA not ascii, an unknown keyword), a data line with the
-    wrong number of fields, an index that is not an integer in [0, H*W), and
-    a point count that differs from POINTS.
+    wrong number of fields, an index that is not an integer in [0, H*W), a
+    point whose range is over 10 m (``checks.MAX_DEPTH_M``: the file is
+    corrupt or not in millimetres), and a point count that differs from POINTS.
 
     >>> import tempfile, pathlib
     >>> p = pathlib.Path(tempfile.mkdtemp()) / "pcd0000.txt"
@@ -260,11 +267,19 @@ def depth_from_pcd(path: os.PathLike | str, shape: tuple[int, int] = CORNELL_SHA
     array([[0.5, 0. ],
            [0. , 0.5]], dtype=float32)
     """
+    return _depth_from_pcd(path, shape, inpaint)[0]
+
+
+def _depth_from_pcd(path, shape, inpaint: bool) -> tuple[np.ndarray, int]:
+    """``depth_from_pcd`` and the number of its pixels that had no valid point (before inpainting)."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such file")
-    shape = tuple(int(s) for s in shape)
-    if len(shape) != 2 or min(shape) < 1:
+    try:
+        shape = tuple(int(s) for s in shape)
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"shape: expected (H, W) with positive sizes, got {shape!r}") from None
+    if len(shape) != 2 or min(shape) < 1 or shape[0] * shape[1] > checks.MAX_SENSOR_SIDE**2:
         raise ValueError(f"shape: expected (H, W) with positive sizes, got {shape}")
     columns, skip, points = _read_pcd_header(path)
     data = _io.load_table(path, columns["_total"], np.float64, skip=skip)
@@ -279,12 +294,23 @@ def depth_from_pcd(path: os.PathLike | str, shape: tuple[int, int] = CORNELL_SHA
             f"{shape[0]} x {shape[1]} image"
         )
     xyz = data[:, [columns["x"], columns["y"], columns["z"]]]
-    rng = np.sqrt(np.sum(xyz**2, axis=1)) / 1000.0
-    rng[~np.isfinite(rng)] = 0.0
+    valid = np.all(np.isfinite(xyz), axis=1)
+    limit_mm = checks.MAX_DEPTH_M * 1000.0
+    far = valid & np.any(np.abs(xyz) > limit_mm, axis=1)  # checked before squaring, which could overflow
+    rng = np.zeros(len(xyz))
+    rng[valid & ~far] = np.sqrt(np.sum(xyz[valid & ~far] ** 2, axis=1)) / 1000.0
+    far |= rng > checks.MAX_DEPTH_M
+    if far.any():
+        row = int(np.argmax(far))
+        raise ValueError(
+            f"{path}, line {_io.data_line_number(path, row, skip)}: the point {xyz[row].tolist()} mm is more than "
+            f"{checks.MAX_DEPTH_M:g} m away (the plausible range is 0-{checks.MAX_DEPTH_M:g} m; x y z are in mm)"
+        )
     depth = np.zeros(shape[0] * shape[1], dtype=np.float32)
     depth[index.astype(np.int64)] = rng.astype(np.float32)
     depth = depth.reshape(shape)
-    return _inpaint_holes(depth) if inpaint else depth
+    n_missing = int(np.count_nonzero(depth == 0))
+    return (_inpaint_holes(depth) if inpaint else depth), n_missing
 
 
 # --------------------------------------------------------------------------- samples
@@ -366,6 +392,12 @@ def _objects_from(meta_json: dict, meta_path: Path | None, files: dict[str, Path
     listed = meta_json.get("objects", [])
     if not isinstance(listed, list) or not all(isinstance(o, dict) and "id" in o for o in listed):
         raise ValueError(f"{meta_path}: 'objects' must be a list of objects with an 'id'")
+    for n, o in enumerate(listed):
+        oid = o["id"]
+        if isinstance(oid, bool) or not isinstance(oid, int) or not 1 <= oid <= 65535:
+            raise ValueError(f"{meta_path}: objects[{n}]['id'] must be an integer in 1..65535, got {str(oid)[:40]}")
+        if not isinstance(o.get("class", ""), str):
+            raise ValueError(f"{meta_path}: objects[{n}]['class'] must be a string, got {str(o['class'])[:40]}")
     if "mask" not in files:
         if listed:
             raise FileNotFoundError(
@@ -385,23 +417,55 @@ def _objects_from(meta_json: dict, meta_path: Path | None, files: dict[str, Path
     unlisted = sorted(present - set(ids))
     if unlisted:
         raise ValueError(f"{files['mask']}: instance ids {unlisted} are not listed in {meta_path}")
-    return [{**o, "mask": inst == o["id"]} for o in listed]
+    return [{"class": "unknown", **o, "mask": inst == o["id"]} for o in listed]
 
 
-def _load_files(index: int, files: dict[str, Path]) -> dict:
-    """A sample dict from the files of one index (see ``load_sample``)."""
+def _finish_hint(root: Path | None) -> str:
+    """How to finish a GraspLab build under ``root`` (empty when ``root`` is not one)."""
+    doc = _io.build_manifest(root, require_complete=False) if root is not None else None
+    if doc is None:
+        return ""
+    return f"; rerun `{_io.finish_command(root, doc)}` to finish the build (it resumes where it stopped)"
+
+
+def _check_files_complete(index: int, files: dict[str, Path], build_root: Path | None) -> None:
+    """FileNotFoundError when a sample of a GraspLab build (``build_root``) lacks one of its files.
+
+    A build writes all six files ``save_sample`` writes for every scene
+    (meta.json last), so a scene with any missing was cut short.  Outside a
+    build nothing is required beyond the RGB, a depth and cpos (the real
+    Cornell set has no mask or meta.json; a mask without meta.json gets
+    class 'unknown').
+    """
+    if build_root is None:
+        return
     stem = f"pcd{index:04d}"
+    missing = [f"{stem}{_SUFFIX[k]}" for k in _WRITTEN if k not in files]
+    if missing:
+        where = files.get("rgb", next(iter(files.values()), None))
+        folder = where.parent if where is not None else build_root
+        raise FileNotFoundError(
+            f"{folder}: sample {index} of the build in {build_root} is incomplete: {', '.join(missing)} "
+            f"missing{_finish_hint(build_root)}"
+        )
+
+
+def _load_files(index: int, files: dict[str, Path], build_root: Path | None = None) -> dict:
+    """A sample dict from the files of one index (see ``load_sample``); ``build_root``: the GraspLab build it is in."""
+    stem = f"pcd{index:04d}"
+    _check_files_complete(index, files, build_root)
     rgb = _io.read_rgb(files["rgb"])
     shape = rgb.shape[:2]
     if "depth_tiff" in files:
-        depth, depth_source = load_depth(files["depth_tiff"]), "tiff"
-        if depth.shape != shape:
+        raw = _io.read_float_tiff(files["depth_tiff"])
+        if raw.shape != shape:
             raise ValueError(
-                f"{files['depth_tiff']}: depth shape {depth.shape} does not match the RGB image "
+                f"{files['depth_tiff']}: depth shape {raw.shape} does not match the RGB image "
                 f"{files['rgb'].name} shape {shape}"
             )
+        (depth, n_missing), depth_source = _io.depth_from_file(raw, files["depth_tiff"]), "tiff"
     elif "pcd" in files:
-        depth, depth_source = depth_from_pcd(files["pcd"], shape=shape), "pcd"
+        (depth, n_missing), depth_source = _depth_from_pcd(files["pcd"], shape, True), "pcd"
     else:
         raise FileNotFoundError(
             f"{files['rgb'].parent}: sample {index} has no depth: neither {stem}d.tiff nor the point cloud "
@@ -412,7 +476,7 @@ def _load_files(index: int, files: dict[str, Path]) -> dict:
     meta_json, meta_path = {}, files.get("meta")
     if meta_path is not None:
         meta_json = _io.read_json(meta_path)
-    K = _io.check_K(meta_json.get("K", CORNELL_K), name=f"{meta_path}: K")
+    K = _io.K_matrix(meta_json.get("K", CORNELL_K), name=f"{meta_path}: K")
     meta = meta_json.get("meta", {})
     if not isinstance(meta, dict):
         raise ValueError(f"{meta_path}: 'meta' must be a JSON object")
@@ -421,7 +485,8 @@ def _load_files(index: int, files: dict[str, Path]) -> dict:
     meta["index"] = index
     meta["paths"] = {kind: str(p) for kind, p in sorted(files.items())}
     meta["depth_source"] = depth_source
-    return {
+    meta["depth_missing"] = n_missing
+    sample = {
         "rgb": rgb,
         "depth": depth,
         "K": K,
@@ -430,6 +495,7 @@ def _load_files(index: int, files: dict[str, Path]) -> dict:
         "objects": _objects_from(meta_json, meta_path, files, shape),
         "meta": meta,
     }
+    return checks.check_sample(sample, name=f"{files['rgb'].parent / stem}")
 
 
 def load_sample(root: os.PathLike | str, index: int) -> dict:
@@ -452,9 +518,20 @@ def load_sample(root: os.PathLike | str, index: int) -> dict:
     * ``meta``: meta.json's "meta" plus ``source`` ("cornell" unless stated),
       ``index``, ``paths`` ({kind: path}) and ``depth_source`` ("tiff"/"pcd").
 
+    * ``meta['depth_missing']``: how many depth readings the file marked
+      missing (NaN/inf in the TIFF, pixels with no valid point in the point
+      cloud), now 0.0 (or inpainted, for the point cloud).
+
     Raises FileNotFoundError naming the root or the missing file (no RGB, no
-    depth, no cpos), and ValueError naming the file whose shape does not
-    match the RGB image.
+    depth, no cpos; in a GraspLab build, any of a scene's six files, with
+    the command that finishes the build).  ValueError names
+    the file (and line) that is bad: a shape that does not match the RGB
+    image, depth outside 0-10 m, a rectangle that is not one (``load_rects``),
+    an unreadable meta.json (not UTF-8, not JSON, nested too deep, a
+    number too long, ``K`` not a finite 3x3 matrix with positive focal
+    lengths, object ids not distinct integers in 1..65535).  A GraspLab
+    build whose ``manifest.json`` says it is incomplete is refused
+    (ValueError, with the command that finishes it).
 
     >>> import tempfile
     >>> root = tempfile.mkdtemp()
@@ -466,10 +543,17 @@ def load_sample(root: os.PathLike | str, index: int) -> dict:
     """
     root = _check_root(root)
     index = _check_index(index)
+    build = _io.build_manifest(root)
     files = _find_files(root, index)
     if "rgb" not in files:
-        raise FileNotFoundError(f"{root}: no pcd{index:04d}r.png under it")
-    return _load_files(index, files)
+        raise FileNotFoundError(f"{root}: no pcd{index:04d}r.png under it{_finish_hint(root if build else None)}")
+    return _load_files(index, files, root if build is not None and index in _build_indices(build) else None)
+
+
+def _build_indices(manifest: dict) -> set[int]:
+    """The scene indices a build manifest lists (n scenes: 0..n-1)."""
+    n = manifest.get("n")
+    return set(range(n)) if isinstance(n, int) and not isinstance(n, bool) and n >= 0 else set()
 
 
 def _instance_image(objects, shape) -> tuple[np.ndarray, list[dict]]:
@@ -537,10 +621,10 @@ def save_sample(root: os.PathLike | str, index: int, sample: dict, overwrite: bo
     extra = sorted(set(sample) - {"rgb", "depth", "K", "grasps", "neg_grasps", "objects", "meta"})
     if extra:
         warnings.warn(f"save_sample: the Cornell layout does not store {extra}", stacklevel=2)
-    rgb = _io.check_rgb(sample["rgb"], "sample['rgb']")
+    rgb = checks.check_rgb(sample["rgb"], "sample['rgb']")
     shape = rgb.shape[:2]
-    depth = _io.check_depth(sample["depth"], shape, "sample['depth']")
-    K = _io.check_K(sample["K"], "sample['K']")
+    depth = checks.check_depth(sample["depth"], "sample['depth']", shape=shape)
+    K = _io.K_matrix(sample["K"], "sample['K']")
     grasps = _as_rects(sample["grasps"], "sample['grasps']")
     neg = _as_rects(sample.get("neg_grasps", np.zeros((0, 5))), "sample['neg_grasps']")
     inst, listed = _instance_image(sample.get("objects", []) or [], shape)
@@ -586,7 +670,11 @@ class CornellDataset:
     ``ds[i]`` is the sample ``indices[i]`` (positional, negative from the
     end), ``len(ds)`` and iteration follow.  A missing root or a root with no
     ``pcdXXXXr.png`` raises FileNotFoundError; a split index with no sample
-    raises ValueError naming it.
+    raises ValueError naming it.  A GraspLab build (a ``manifest.json`` of
+    ``course_lib.datasets.synthetic``) must be complete: a manifest whose
+    status is not 'complete' raises ValueError, and a listed scene with a
+    file missing FileNotFoundError, each naming the command that finishes
+    the build (``python -m course_lib data ...``; it resumes).
 
     >>> import tempfile
     >>> root = tempfile.mkdtemp()
@@ -601,7 +689,14 @@ class CornellDataset:
 
     def __init__(self, root: os.PathLike | str, split: Sequence[int] | None = None):
         self.root = _check_root(root)
-        self._files = {i: f for i, f in _scan(self.root).items() if "rgb" in f}
+        build = _io.build_manifest(self.root)
+        scanned = _scan(self.root)
+        self._build_root = None
+        if build is not None:
+            self._build_root = self.root
+            for i in sorted(_build_indices(build)):  # every listed scene is whole
+                _check_files_complete(i, scanned.get(i, {}), self.root)
+        self._files = {i: f for i, f in scanned.items() if "rgb" in f}
         if not self._files:
             raise FileNotFoundError(f"{self.root}: no Cornell samples (pcdXXXXr.png) under it")
         if split is None:
@@ -632,7 +727,7 @@ class CornellDataset:
         if not -len(self) <= pos < len(self):
             raise IndexError(f"sample position {pos} out of range for {len(self)} samples")
         index = self.indices[pos]
-        return _load_files(index, self._files[index])
+        return _load_files(index, self._files[index], self._build_root)
 
     def __iter__(self) -> Iterator[dict]:
         for pos in range(len(self)):

@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from course_lib import checks
 from course_lib.datasets import _fileio as _io
 from course_lib.grasp import as_grasps, normalize_angle
 
@@ -50,8 +51,11 @@ def load_grasps(path: os.PathLike | str) -> np.ndarray:
 
     Each line is ``x;y;theta_deg;opening;jaw``; ``w`` = opening, ``h`` = jaw
     and ``theta = normalize_angle(-radians(theta_deg))``.  Blank lines are
-    skipped; an empty file gives (0, 5).  A line that is not 5 numbers, or a
-    NaN, raises ValueError naming the file and line.
+    skipped; an empty file gives (0, 5).  ValueError naming the file and line
+    for a line that is not 5 numbers, a NaN or inf, an opening or jaw that is
+    not > 0, x, y or a side beyond 1e6 px, or |theta_deg| > 360 (GraspLab's
+    sanity rule: Jacquard's angles lie in [-90, 90]; every such line is an
+    error, none is skipped).
 
     >>> import tempfile, pathlib
     >>> p = pathlib.Path(tempfile.mkdtemp()) / "0_a_grasps.txt"
@@ -67,7 +71,17 @@ def load_grasps(path: os.PathLike | str) -> np.ndarray:
     if len(values) == 0:
         return np.zeros((0, 5))
     x, y, theta_deg, opening, jaw = values.T
-    return np.stack([x, y, opening, jaw, normalize_angle(-np.radians(theta_deg))], axis=1)
+    for what, bad in (
+        ("the opening (width) must be > 0", ~(opening > 0)),
+        ("the jaw size must be > 0", ~(jaw > 0)),
+        (f"x, y, opening and jaw must be within {checks.MAX_PIXELS:g} px", np.any(np.abs(values[:, [0, 1, 3, 4]]) > checks.MAX_PIXELS, axis=1)),
+        ("theta must be an angle in degrees within [-360, 360]", np.abs(theta_deg) > 360),
+    ):
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ValueError(f"{path}, line {int(lines[i])}: {what}, got {';'.join(f'{v:g}' for v in values[i])}")
+    g = np.stack([x, y, opening, jaw, normalize_angle(-np.radians(theta_deg))], axis=1)
+    return checks.check_grasps(g, name=str(path))
 
 
 def save_grasps(path: os.PathLike | str, g, overwrite: bool = False) -> Path:
@@ -95,16 +109,19 @@ def load_sample(prefix: os.PathLike | str, depth: str = "perfect") -> dict:
     """The Jacquard scene ``<prefix>`` as a sample dict.
 
     prefix: the path up to the file suffixes, e.g. ``root/1a2b/0_1a2b``.
-    depth: 'perfect' (rendered) or 'stereo'; in either, NaN, inf and
-    negative values (stereo's -1 = invalid) become 0.0 (missing).
+    depth: 'perfect' (rendered) or 'stereo'.  The depth-file rule: NaN and
+    inf, and stereo's -1 (Jacquard's "invalid"), become 0.0 (missing),
+    counted in ``meta['depth_missing']``; any other value below 0 or above
+    10 m raises ValueError naming the file and the plausible range.
 
     Returns ``rgb`` (H, W, 3) uint8, ``depth`` (H, W) float32 metres, ``K``
     (``JACQUARD_K``, assumed), ``grasps`` (M, 5), ``objects`` (one object,
     id 1, class 'unknown', the mask > 0; none if the mask is empty) and
     ``meta`` (source 'jacquard', depth kind, scene and model_id when the name
-    says them, paths).  A missing file raises FileNotFoundError naming it;
-    a depth or mask whose shape differs from the RGB raises ValueError naming
-    the file.
+    says them, paths, depth_missing).  A missing file raises
+    FileNotFoundError naming it; a depth or mask whose shape differs from the
+    RGB, depth out of range, or a bad grasp line (``load_grasps``) raises
+    ValueError naming the file.
 
     >>> import tempfile, pathlib
     >>> pre = pathlib.Path(tempfile.mkdtemp()) / "0_abc"
@@ -114,22 +131,22 @@ def load_sample(prefix: os.PathLike | str, depth: str = "perfect") -> dict:
     >>> load_sample(pre)["grasps"].round(4)
     array([[4. , 4. , 3. , 1. , 0.5]])
     """
-    if depth not in _DEPTHS:
-        raise ValueError(f"depth: expected 'perfect' or 'stereo', got {depth!r}")
+    checks.check_choice(depth, "depth", tuple(_DEPTHS))
     paths = _paths(prefix)
     rgb = _io.read_rgb(paths["rgb"])
     shape = rgb.shape[:2]
     d = _io.read_float_tiff(paths[depth])
     if d.shape != shape:
         raise ValueError(f"{paths[depth]}: depth shape {d.shape} does not match the RGB image {paths['rgb'].name} shape {shape}")
-    d = np.where(np.isfinite(d) & (d > 0), d, np.float32(0)).astype(np.float32)
+    d, n_missing = _io.depth_from_file(d, paths[depth], d == np.float32(-1) if depth == "stereo" else None)
     mask = _io.read_label_png(paths["mask"])
     if mask.shape != shape:
         raise ValueError(f"{paths['mask']}: mask shape {mask.shape} does not match the RGB image shape {shape}")
     objects = [{"id": 1, "class": "unknown", "mask": mask > 0}] if np.any(mask) else []
     meta = {"source": "jacquard", "depth_kind": depth, **_scene_meta(Path(prefix))}
     meta["paths"] = {k: str(paths[k]) for k in ("rgb", depth, "mask", "grasps")}
-    return {
+    meta["depth_missing"] = n_missing
+    sample = {
         "rgb": rgb,
         "depth": d,
         "K": JACQUARD_K.copy(),
@@ -137,6 +154,7 @@ def load_sample(prefix: os.PathLike | str, depth: str = "perfect") -> dict:
         "objects": objects,
         "meta": meta,
     }
+    return checks.check_sample(sample, name=os.fspath(prefix))
 
 
 def save_sample(prefix: os.PathLike | str, sample: dict, overwrite: bool = False, depth: str = "perfect") -> dict[str, Path]:
@@ -149,14 +167,13 @@ def save_sample(prefix: os.PathLike | str, sample: dict, overwrite: bool = False
     ValueError.  K and meta are not stored (Jacquard has no place for them).
     Existing files raise FileExistsError unless ``overwrite=True``.
     """
-    if depth not in _DEPTHS:
-        raise ValueError(f"depth: expected 'perfect' or 'stereo', got {depth!r}")
+    checks.check_choice(depth, "depth", tuple(_DEPTHS))
     for key in ("rgb", "depth", "grasps"):
         if key not in sample:
             raise ValueError(f"sample: missing {key!r}")
-    rgb = _io.check_rgb(sample["rgb"], "sample['rgb']")
+    rgb = checks.check_rgb(sample["rgb"], "sample['rgb']")
     shape = rgb.shape[:2]
-    d = _io.check_depth(sample["depth"], shape, "sample['depth']")
+    d = checks.check_depth(sample["depth"], "sample['depth']", shape=shape)
     objects = sample.get("objects", []) or []
     if len(objects) > 1:
         raise ValueError(f"sample['objects']: the Jacquard layout holds one object mask, got {len(objects)} objects")

@@ -30,9 +30,10 @@ from typing import Iterator, Sequence
 
 import numpy as np
 
+from course_lib import checks
 from course_lib.datasets import _fileio as _io
 from course_lib.eventtypes import EVENT_DTYPE, as_events
-from course_lib.grasp import as_grasps, from_corners, to_corners
+from course_lib.grasp import as_grasps, to_corners
 
 __all__ = [
     "EVENT_DTYPE",
@@ -44,7 +45,12 @@ __all__ = [
     "save_sequence",
     "load_sequence",
     "frame_name",
+    "MAX_TIME_US",
 ]
+
+MAX_TIME_US = 2**53
+"""The largest |t| a file may hold, in microseconds (about 285 years): beyond it a float seconds value cannot
+hold whole microseconds, and t arithmetic would come near int64's wrap at 2^63 (9.2e18 us)."""
 
 _FORMATS = ("auto", "seconds", "microseconds")
 _DETECT_LINES = 1000
@@ -90,11 +96,27 @@ def _integral_column(path: Path, col: np.ndarray, what: str, lo: float, hi: floa
 
 
 def _times_us(path: Path, col: np.ndarray, fmt: str) -> np.ndarray:
+    """Times as int64 microseconds, or ValueError naming the file and line of the first one out of range."""
+    if fmt == "microseconds":
+        bad = (col < -MAX_TIME_US) | (col > MAX_TIME_US)
+        unit = "us"
+    else:
+        bad = ~np.isfinite(col)
+        if bad.any():
+            row = int(np.argmax(bad))
+            raise ValueError(f"{path}, line {_io.data_line_number(path, row)}: timestamp {float(col[row]):g} is not a number")
+        with np.errstate(over="ignore"):
+            bad = ~(np.abs(col * 1e6) <= MAX_TIME_US)
+        unit = "s"
+    if bad.any():
+        row = int(np.argmax(bad))
+        limit = MAX_TIME_US if fmt == "microseconds" else MAX_TIME_US / 1e6
+        raise ValueError(
+            f"{path}, line {_io.data_line_number(path, row)}: timestamp {float(col[row]):g} {unit} is out of range "
+            f"(|t| <= {limit:g} {unit}, i.e. 2^53 microseconds)"
+        )
     if fmt == "microseconds":
         return col.astype(np.int64)
-    bad = ~np.isfinite(col)
-    if bad.any():
-        raise ValueError(f"{path}, line {_io.data_line_number(path, int(np.argmax(bad)))}: timestamp {float(col[np.argmax(bad)]):g} is not a number")
     return np.round(col * 1e6).astype(np.int64)
 
 
@@ -116,9 +138,10 @@ def load_events(path: os.PathLike | str, format: str = "auto", sort: bool = Fals
 
     t must not decrease: the first line out of order raises ValueError naming
     the file and the line, unless ``sort=True`` (a stable sort by t).  A line
-    with the wrong number of fields or a bad token, x or y not an integer in
-    [0, 65535], or another polarity raises ValueError naming the file and
-    line.  Parsing is vectorised (np.loadtxt); the line of an error is found
+    with the wrong number of fields or a bad token, a time beyond
+    ``MAX_TIME_US`` (2^53 us, about 285 years; e.g. 1e300 s, or 9.3e12 s,
+    which would wrap int64), x or y not an integer in [0, 65535], or another
+    polarity raises ValueError naming the file and line.  Parsing is vectorised (np.loadtxt); the line of an error is found
     by a second pass only when there is one.
 
     >>> import tempfile, pathlib
@@ -135,7 +158,7 @@ def load_events(path: os.PathLike | str, format: str = "auto", sort: bool = Fals
     fmt = _detect_time_format(path, 0) if format == "auto" else format
     if fmt == "microseconds":
         data = _io.load_table(path, 4, np.int64)
-        t, x, y, p = data[:, 0], data[:, 1], data[:, 2], data[:, 3]
+        t, x, y, p = _times_us(path, data[:, 0], fmt), data[:, 1], data[:, 2], data[:, 3]
     else:
         try:  # fast path: float t, integer x y p, all parsed in C
             with warnings.catch_warnings():
@@ -216,7 +239,9 @@ def load_timestamps(path: os.PathLike | str, format: str = "auto") -> tuple[np.n
     The timestamp's unit follows the rule of ``load_events`` ('auto':
     seconds if a timestamp has a '.' or an exponent, else microseconds).
     Frame numbers must be distinct non-negative integers and the timestamps
-    strictly increasing; a bad line raises ValueError naming the file and line.
+    strictly increasing and within ``MAX_TIME_US``; a bad line raises
+    ValueError naming the file and line, and a file with no frame ValueError
+    naming the file.
     """
     path = Path(path)
     _check_format(format)
@@ -224,6 +249,8 @@ def load_timestamps(path: os.PathLike | str, format: str = "auto") -> tuple[np.n
         raise FileNotFoundError(f"{path}: no such file")
     fmt = _detect_time_format(path, 1) if format == "auto" else format
     data = _io.load_table(path, 2, np.int64 if fmt == "microseconds" else np.float64)
+    if len(data) == 0:
+        raise ValueError(f"{path}: no frames (the file has no 'frameNumber timestamp' line)")
     frames = _integral_column(path, data[:, 0].astype(np.float64), "frame number", 0, 2**53)
     t = _times_us(path, data[:, 1], fmt)
     if len(t) > 1:
@@ -241,16 +268,14 @@ def load_timestamps(path: os.PathLike | str, format: str = "auto") -> tuple[np.n
 def load_labels(path: os.PathLike | str) -> np.ndarray:
     """(N, 5) grasps from a label file of ``x1 y1 x2 y2 x3 y3 x4 y4`` lines (p0 -> p1 the opening).
 
-    A rectangle with a NaN corner is dropped with one warning; a line that is
-    not 8 numbers raises ValueError naming the file and line.
+    The rectangles follow the rule of ``cornell.load_rects``
+    (``_fileio.rects_from_corners``): a NaN/inf or zero-size rectangle is
+    dropped with one warning per file giving the counts; corners beyond 1e6
+    px or that are not a rectangle (5 degrees, 5 % / 1 px) raise ValueError
+    naming the file and line, as does a line that is not 8 numbers.
     """
-    values, _ = _io.read_float_rows(path, 8)
-    corners = values.reshape(-1, 4, 2)
-    bad = ~np.all(np.isfinite(corners), axis=(1, 2))
-    if bad.any():
-        warnings.warn(f"{path}: dropped {int(bad.sum())} of {len(corners)} rectangles with NaN corners", stacklevel=2)
-        corners = corners[~bad]
-    return from_corners(corners) if len(corners) else np.zeros((0, 5))
+    values, lines = _io.read_float_rows(path, 8)
+    return _io.rects_from_corners(path, values.reshape(-1, 4, 2), lines)
 
 
 def save_labels(path: os.PathLike | str, g, overwrite: bool = False) -> Path:
@@ -300,7 +325,7 @@ def save_sequence(
     frames left from an earlier save are removed when ``depth`` is None.
     """
     root = Path(dir)
-    frames_rgb = [_io.check_rgb(f, f"frames_rgb[{k}]") for k, f in enumerate(frames_rgb)]
+    frames_rgb = [checks.check_rgb(f, f"frames_rgb[{k}]") for k, f in enumerate(frames_rgb)]
     T = len(frames_rgb)
     if T == 0:
         raise ValueError("frames_rgb: a sequence needs at least one frame")
@@ -321,21 +346,19 @@ def save_sequence(
         K = meta.pop("K", None)
     else:
         meta.pop("K", None)
-    K = _io.pinhole_K(shape[1], shape[0], 60.0) if K is None else _io.check_K(K)
+    K = _io.pinhole_K(shape[1], shape[0], 60.0) if K is None else _io.K_matrix(K)
     if sensor_size is None:
         sensor_size = meta.pop("sensor_size", None)
     else:
         meta.pop("sensor_size", None)
-    sensor_size = tuple(shape) if sensor_size is None else tuple(int(s) for s in sensor_size)
-    if len(sensor_size) != 2 or min(sensor_size) < 1:
-        raise ValueError(f"sensor_size: expected (H, W), got {sensor_size}")
+    sensor_size = checks.check_sensor_size(tuple(shape) if sensor_size is None else sensor_size)
     ev = as_events(events, "events")
     if ev.size and (ev["x"].max() >= sensor_size[1] or ev["y"].max() >= sensor_size[0]):
         raise ValueError(f"events: x or y outside sensor_size (H, W) = {sensor_size}")
     if depth is not None:
         if len(depth) != T:
             raise ValueError(f"depth: expected {T} depth images, got {len(depth)}")
-        depth = [_io.check_depth(d, shape, f"depth[{k}]") for k, d in enumerate(depth)]
+        depth = [checks.check_depth(d, f"depth[{k}]", shape=shape) for k, d in enumerate(depth)]
     doc = {
         "version": 1,
         "sensor_size": list(sensor_size),
@@ -362,13 +385,49 @@ def save_sequence(
     return root
 
 
-def load_sequence(dir: os.PathLike | str, window_ms: float | None = None, format: str = "auto") -> Iterator[dict]:
+def _sequence_doc(root: Path, sensor_size) -> dict:
+    """meta.json of a sequence, checked: {'K': 3x3 or None, 'sensor_size': (H, W) or None, 'has_depth', 'meta'}."""
+    path = root / "meta.json"
+    doc = _io.read_json(path) if path.is_file() else {}
+    base_meta = doc.get("meta", {})
+    if not isinstance(base_meta, dict):
+        raise ValueError(f"{path}: 'meta' must be a JSON object")
+    has_depth = doc.get("has_depth")
+    if has_depth is not None and not isinstance(has_depth, bool):
+        raise ValueError(f"{path}: 'has_depth' must be true or false, got {str(has_depth)[:40]}")
+    K = doc.get("K")
+    K = None if K is None else _io.K_matrix(K, f"{path}: K")
+    if sensor_size is not None:
+        sensor = checks.check_sensor_size(sensor_size)
+    elif doc.get("sensor_size") is not None:
+        sensor = checks.check_sensor_size(doc["sensor_size"], f"{path}: sensor_size")
+    else:
+        sensor = None
+    return {"K": K, "sensor_size": sensor, "has_depth": has_depth, "meta": base_meta}
+
+
+def _check_events_on_sensor(path: Path, ev: np.ndarray, sensor: tuple[int, int]) -> None:
+    """ValueError naming the file and line of the first event outside the sensor (H, W)."""
+    for field, size in (("x", sensor[1]), ("y", sensor[0])):
+        out = ev[field] >= size
+        if out.any():
+            row = int(np.argmax(out))
+            raise ValueError(
+                f"{path}, line {_io.data_line_number(path, row)}: {field} = {int(ev[field][row])} is outside the sensor "
+                f"(sensor_size (H, W) = {sensor} needs 0 <= {field} < {size})"
+            )
+
+
+def load_sequence(dir: os.PathLike | str, window_ms: float | None = None, format: str = "auto",
+                  sensor_size=None) -> Iterator[dict]:
     """Iterate over a sequence directory's frames as sample dicts.
 
     One sample per line of ``timestamps.txt``, in order:
 
-    * ``rgb`` (H, W, 3) uint8; ``depth`` (H, W) float32 from ``depth/`` when
-      stored, else zeros with ``meta['depth_missing'] = True``;
+    * ``rgb`` (H, W, 3) uint8; ``depth`` (H, W) float32 metres from
+      ``depth/`` when stored (the depth-file rule: NaN/inf are missing
+      readings, set to 0.0; a finite value outside 0-10 m is a ValueError
+      naming the file), else zeros;
     * ``K`` from meta.json (default: a 60 degree pinhole of the frame size);
     * ``grasps`` (M, 5) from the frame's label file; ``objects`` [];
     * ``events``: the events of the frame's window, ``t_window_us`` (t0, t1):
@@ -382,34 +441,47 @@ def load_sequence(dir: os.PathLike | str, window_ms: float | None = None, format
       Events at or after the last frame's time are in no window.
     * ``meta``: meta.json's meta plus ``source`` ('neurograsp'), ``frame``
       (its number), ``index`` (its position), ``sensor_size`` (H, W),
-      ``depth_missing`` and ``paths``.
+      ``depth_missing`` (an int: the depth readings the frame lacks, NaN/inf
+      in its TIFF, or every pixel, H * W, when no depth is stored; 0 for a
+      whole TIFF) and ``paths``.
 
     ``format`` ('auto', 'seconds', 'microseconds') is the time unit of both
-    events.txt and timestamps.txt (see ``load_events``).  The text files are
-    read and checked at the call, so a bad line raises ValueError (file and
-    line) or a missing file FileNotFoundError before iteration; the images
-    are read as the iterator reaches them.
+    events.txt and timestamps.txt (see ``load_events``).  ``sensor_size``
+    (H, W) overrides meta.json's (``checks.check_sensor_size``: two ints in
+    1..4096, so ``[346, 260, 2]``, ``[0, 0]`` and ``"260x346"`` are refused);
+    with neither, it is the frame size.  Every event must lie on the sensor
+    (x < W, y < H): one that does not raises ValueError naming events.txt
+    and its line.
+
+    The text files and meta.json are read and checked at the call, so a bad
+    line raises ValueError (file and line), a missing file (a listed frame's
+    RGB or label, or its depth when meta.json says ``has_depth``)
+    FileNotFoundError, and an empty timestamps.txt ValueError, before
+    iteration; the images are read as the iterator reaches them.
     """
     root = Path(dir)
     _check_format(format)
     if not root.is_dir():
         raise FileNotFoundError(f"{root}: no such sequence directory")
-    if window_ms is not None and not (np.isfinite(window_ms) and window_ms > 0):
-        raise ValueError(f"window_ms: expected a positive number of milliseconds or None, got {window_ms!r}")
+    if window_ms is not None:
+        window_ms = checks.check_float(window_ms, "window_ms", low=0)
+        if not window_ms > 0:
+            raise ValueError(f"window_ms: expected a positive number of milliseconds or None, got {window_ms!r}")
+    doc = _sequence_doc(root, sensor_size)
     frames, t_frames = load_timestamps(root / "timestamps.txt", format)
     ev = load_events(root / "events.txt", format)
-    doc = _io.read_json(root / "meta.json") if (root / "meta.json").is_file() else {}
     paths = _sequence_paths(root, frames)
     for p in paths["rgb"] + paths["labels"]:
         if not p.is_file():
             raise FileNotFoundError(f"{p}: no such file (frame listed in {root / 'timestamps.txt'})")
+    if doc["has_depth"]:
+        for p in paths["depth"]:
+            if not p.is_file():
+                raise FileNotFoundError(f"{p}: no such file ({root / 'meta.json'} says the sequence has depth)")
     grasps = [load_labels(p) for p in paths["labels"]]
-    use_depth = doc.get("has_depth", True)
-    K_default = doc.get("K")
-    sensor = doc.get("sensor_size")
-    base_meta = doc.get("meta", {})
-    if not isinstance(base_meta, dict):
-        raise ValueError(f"{root / 'meta.json'}: 'meta' must be a JSON object")
+    use_depth = doc["has_depth"] is not False
+    if doc["sensor_size"] is not None:
+        _check_events_on_sensor(root / "events.txt", ev, doc["sensor_size"])
 
     t1s = t_frames
     if window_ms is None:
@@ -423,27 +495,26 @@ def load_sequence(dir: os.PathLike | str, window_ms: float | None = None, format
         for k, n in enumerate(frames):
             rgb = _io.read_rgb(paths["rgb"][k])
             shape = rgb.shape[:2]
+            if doc["sensor_size"] is None and k == 0:
+                _check_events_on_sensor(root / "events.txt", ev, shape)
             dpath = paths["depth"][k]
             if use_depth and dpath.is_file():
-                depth = _io.read_float_tiff(dpath)
-                if depth.shape != shape:
-                    raise ValueError(f"{dpath}: depth shape {depth.shape} does not match the frame shape {shape}")
-                missing = False
+                depth, missing = _io.read_depth_tiff(dpath, shape)
             else:
-                depth, missing = np.zeros(shape, dtype=np.float32), True
-            K = _io.pinhole_K(shape[1], shape[0], 60.0) if K_default is None else _io.check_K(K_default, f"{root / 'meta.json'}: K")
-            meta = dict(base_meta)
+                depth, missing = np.zeros(shape, dtype=np.float32), shape[0] * shape[1]
+            K = _io.pinhole_K(shape[1], shape[0], 60.0) if doc["K"] is None else doc["K"].copy()
+            meta = dict(doc["meta"])
             meta.setdefault("source", "neurograsp")
             meta.update(
                 frame=int(n),
                 index=k,
-                sensor_size=tuple(sensor) if sensor is not None else tuple(shape),
+                sensor_size=doc["sensor_size"] or tuple(shape),
                 depth_missing=missing,
                 paths={"rgb": str(paths["rgb"][k]), "labels": str(paths["labels"][k]), "events": str(root / "events.txt")},
             )
-            if not missing:
+            if use_depth and dpath.is_file():
                 meta["paths"]["depth"] = str(dpath)
-            yield {
+            sample = {
                 "rgb": rgb,
                 "depth": depth,
                 "K": K,
@@ -453,5 +524,6 @@ def load_sequence(dir: os.PathLike | str, window_ms: float | None = None, format
                 "t_window_us": (int(t0s[k]), int(t1s[k])),
                 "meta": meta,
             }
+            yield checks.check_sample(sample, name=str(paths["rgb"][k]))
 
     return samples()
