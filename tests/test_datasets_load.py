@@ -104,3 +104,84 @@ def test_package_import_is_light():
 def test_unknown_attribute():
     with pytest.raises(AttributeError, match="nothing_here"):
         datasets.nothing_here
+
+
+# --------------------------------------------------------------------------- incomplete builds (issue 9, section 3)
+
+
+@pytest.fixture
+def tiny_copy(tmp_path, monkeypatch):
+    """A copy of the shipped tiny build (manifest, 32 scenes, 8 sequences), as GRASPLAB_DATA_DIR/tiny."""
+    import shutil
+
+    shutil.copytree(REPO / "data" / "tiny", tmp_path / "tiny")
+    monkeypatch.setenv("GRASPLAB_DATA_DIR", str(tmp_path))
+    monkeypatch.delenv("COURSE_DATA", raising=False)
+    return tmp_path / "tiny"
+
+
+def _set_status(root, status):
+    import json
+
+    doc = json.loads((root / "manifest.json").read_text())
+    doc["status"] = status
+    (root / "manifest.json").write_text(json.dumps(doc))
+
+
+def test_complete_build_loads(tiny_copy):
+    ds = datasets.load("tiny")
+    assert len(ds) == 32 and len(datasets.load_sequences("tiny")) == 8
+    assert ds[0]["meta"]["depth_missing"] == 0  # the shipped TIFFs hold no NaN
+
+
+def test_incomplete_manifest_is_refused_with_the_command(tiny_copy):
+    """Before: a set whose manifest said 'incomplete' loaded without a word."""
+    _set_status(tiny_copy, "incomplete")
+    cmd = f"python -m course_lib data --size tiny --out {tiny_copy.parent} --seed 0 --sequences 8"
+    for call in (lambda: datasets.load("tiny"), lambda: datasets.load_sequences("tiny"),
+                 lambda: cornell.load_sample(tiny_copy, 0), lambda: cornell.CornellDataset(tiny_copy)):
+        with pytest.raises(ValueError, match=r"manifest\.json: this GraspLab build is incomplete") as err:
+            call()
+        assert cmd in str(err.value) and "resumes" in str(err.value)
+
+
+def test_scene_missing_mask_and_meta_is_refused(tiny_copy):
+    """Before: a scene lacking its mask and meta.json loaded with the default Cornell K and no objects."""
+    (tiny_copy / "00" / "pcd0003mask.png").unlink()
+    (tiny_copy / "00" / "pcd0003meta.json").unlink()
+    cmd = f"python -m course_lib data --size tiny --out {tiny_copy.parent} --seed 0 --sequences 8"
+    with pytest.raises(FileNotFoundError, match=r"sample 3 .*incomplete: pcd0003mask\.png, pcd0003meta\.json missing") as err:
+        datasets.load("tiny")
+    assert cmd in str(err.value)
+    with pytest.raises(FileNotFoundError, match=r"sample 3 .*incomplete"):
+        cornell.load_sample(tiny_copy, 3)
+    assert cornell.load_sample(tiny_copy, 4)["meta"]["index"] == 4  # the others still load one by one
+
+
+def test_scene_never_written_is_refused(tiny_copy):
+    for p in (tiny_copy / "00").glob("pcd0031*"):
+        p.unlink()
+    with pytest.raises(FileNotFoundError, match=r"sample 31 .*pcd0031r\.png"):
+        datasets.load("tiny")
+
+
+def test_sequence_missing_files_is_refused(tiny_copy):
+    (tiny_copy / "sequences" / "seq_0002" / "meta.json").unlink()
+    with pytest.raises(FileNotFoundError, match=r"seq_0002/meta\.json: missing.*python -m course_lib data --size tiny"):
+        datasets.load_sequences("tiny")
+
+
+def test_a_users_manifest_is_not_a_build(data_dir):
+    """A manifest.json that GraspLab did not write does not make a folder a build; a broken one is named."""
+    (data_dir / "tiny" / "manifest.json").write_text('{"status": "incomplete", "mine": true}')
+    assert len(datasets.load("tiny")) == 3
+    (data_dir / "tiny" / "manifest.json").write_bytes('{"a": 1}'.encode("utf-16"))
+    with pytest.raises(ValueError, match=r"tiny/manifest\.json: not UTF-8"):
+        datasets.load("tiny")
+
+
+def test_finish_command_for_numbered_sizes(tmp_path):
+    from course_lib.datasets import _fileio
+
+    assert _fileio.finish_command(tmp_path / "mine", {"size": "custom", "n": 7, "seed": 3, "sequences": [{}]}) == (
+        f"python -m course_lib data --size 7 --out {tmp_path / 'mine'} --seed 3 --sequences 1")

@@ -61,7 +61,10 @@ def load(name: str | None = None, split=None):
     A name that is neither known nor an existing directory raises ValueError
     listing the known names; a known set whose directory is missing raises
     ``DatasetNotFoundError`` (a FileNotFoundError and a ValueError) saying
-    how to make it.
+    how to make it.  An incomplete GraspLab build is refused: a
+    ``manifest.json`` whose status is not 'complete' raises ValueError, and a
+    listed scene missing a file FileNotFoundError, both naming the command
+    that finishes it (``python -m course_lib data ...``, which resumes).
 
     >>> load("no-such-set")
     Traceback (most recent call last):
@@ -101,12 +104,31 @@ def load_sequences(name: str | None = None) -> list[Path]:
     NeuroGrasp layout that ``synthetic.build`` writes); [] when the set has
     none.  Read one with ``neurograsp.load_sequence(path)``, which yields
     one sample dict (rgb, depth, grasps, events of the frame's window, ...)
-    per RGB frame.
+    per RGB frame.  An incomplete GraspLab build is refused as by ``load``;
+    a sequence its manifest lists but whose folder lacks ``events.txt``,
+    ``timestamps.txt`` or ``meta.json`` raises FileNotFoundError naming the
+    file and the command that finishes the build.
 
     >>> [p.name for p in load_sequences("tiny")][:2]
     ['seq_0000', 'seq_0001']
     """
-    folder = _resolve(name) / "sequences"
+    from course_lib.datasets import _fileio
+
+    root = _resolve(name)
+    build = _fileio.build_manifest(root)
+    if build is not None:
+        listed = build.get("sequences", [])
+        for entry in listed if isinstance(listed, list) else []:
+            path = entry.get("path") if isinstance(entry, dict) else None
+            if not isinstance(path, str):
+                raise ValueError(f"{root / 'manifest.json'}: a sequence entry without a 'path': {str(entry)[:80]}")
+            for f in ("timestamps.txt", "events.txt", "meta.json"):
+                if not (root / path / f).is_file():
+                    raise FileNotFoundError(
+                        f"{root / path / f}: missing, so sequence {path} of the build in {root} is incomplete; "
+                        f"rerun `{_fileio.finish_command(root, build)}` to finish it (it resumes where it stopped)"
+                    )
+    folder = root / "sequences"
     if not folder.is_dir():
         return []
     return sorted(p for p in folder.iterdir() if p.is_dir() and (p / "timestamps.txt").is_file())
