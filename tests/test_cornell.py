@@ -539,3 +539,139 @@ def test_dataset_ignores_background_images(small_set):
 
 def test_sample_folder():
     assert [cornell.sample_folder(i) for i in (0, 99, 100, 1034)] == ["00", "00", "01", "10"]
+
+
+# --------------------------------------------------------------------------- sanity checks (issue 9, section 3)
+
+RECT = "10 20\n14 20\n14 22\n10 22\n"  # a 4 x 2 rectangle, centre (12, 21)
+
+
+def test_load_rects_zero_size_rectangles_are_dropped_and_counted(tmp_path):
+    """Zero-size rectangles (a repeated corner, or all four the same) are a counted skip, like NaN rows."""
+    p = tmp_path / "pcd0200cpos.txt"
+    p.write_text(RECT + "5 5\n5 5\n5 5\n5 5\n" + "1 1\n1 1\n9 1\n9 1\n" + "nan nan\n1 1\n2 2\n3 3\n" + RECT)
+    with pytest.warns(UserWarning, match=r"pcd0200cpos\.txt: dropped 3 of 5 rectangles: 1 with NaN corners and 2 of zero size"):
+        g = cornell.load_rects(p)
+    np.testing.assert_allclose(g, [[12, 21, 4, 2, 0]] * 2)
+
+
+@pytest.mark.parametrize(
+    "text, line, why",
+    [
+        (RECT + "0 0\n10 0\n10 5\n3 5\n", 5, "not a rectangle"),  # a trapezoid
+        (RECT + "0 0\n10 0\n12 5\n2 5\n", 5, "not a rectangle"),  # a parallelogram, 22 deg off square
+        (RECT + "0 0\n10 0\n10 5\n0 6.5\n", 5, "not a rectangle"),  # sides 5 and 6.5 px
+        ("10 20\n14 20\n10 22\n14 22\n", 1, "not a rectangle"),  # corners out of order (a bow tie)
+        (RECT + "0 0\n1e200 0\n1e200 5\n0 5\n", 5, "beyond 1e\\+06 px"),  # would give w = 1e200
+        ("0 0\n1e300 0\n1e300 1e300\n0 1e300\n", 1, "beyond"),  # w*w overflows: an 'infinite' rectangle
+        ("-2e6 0\n0 0\n0 1\n-2e6 1\n", 1, "beyond"),
+    ],
+)
+def test_load_rects_refuses_what_is_not_a_rectangle(tmp_path, text, line, why):
+    p = tmp_path / "pcd0201cpos.txt"
+    p.write_text(text)
+    with pytest.raises(ValueError, match=rf"pcd0201cpos\.txt, line {line}: .*{why}"):
+        cornell.load_rects(p)
+
+
+def test_load_rects_tolerance_edges(tmp_path):
+    """Within tolerance: 3 deg off square and opposite sides 4 % apart load; the rule is documented in load_rects."""
+    c = np.array([[0, 0], [100, 0], [100, 50], [0, 50]], float)
+    c[2] = [100 + 50 * np.tan(np.radians(3)), 50]  # the right side leans 3 degrees
+    c[3, 1] = 52  # the left side 52 px against 50
+    p = tmp_path / "pcd0202cpos.txt"
+    p.write_text("".join(f"{x} {y}\n" for x, y in c))
+    assert cornell.load_rects(p).shape == (1, 5)
+    c[2] = [100 + 50 * np.tan(np.radians(6)), 50]
+    p.write_text("".join(f"{x} {y}\n" for x, y in c))
+    with pytest.raises(ValueError, match="6.0 deg off square"):
+        cornell.load_rects(p)
+
+
+def test_load_rects_inf_corner_is_a_nan_row(tmp_path):
+    p = tmp_path / "pcd0203cpos.txt"
+    p.write_text(RECT + "inf 0\n1 0\n1 1\n0 1\n")
+    with pytest.warns(UserWarning, match="dropped 1 of 2 rectangles: 1 with NaN corners"):
+        assert cornell.load_rects(p).shape == (1, 5)
+
+
+def test_depth_from_pcd_far_or_overflowing_points_are_refused(tmp_path):
+    """A point 1e30 m away (or whose squares overflow) is a corrupt file or not millimetres: the line is named."""
+    for far in ("1e33", "1e300", "20000"):
+        p = tmp_path / "pcd0300.txt"
+        p.write_text(f"FIELDS x y z rgb index\nDATA ascii\n0 0 1000 0 0\n0 0 {far} 0 1\n")
+        with pytest.raises(ValueError, match=r"pcd0300\.txt, line 4: the point .* more than 10 m away"):
+            cornell.depth_from_pcd(p, shape=(1, 2))
+
+
+def test_load_sample_counts_missing_depth(tmp_path):
+    """meta['depth_missing']: NaN/inf readings of the TIFF (now 0.0), or the point cloud's pixels with no valid point."""
+    paths = cornell.save_sample(tmp_path, 1, make_sample(seed=1))
+    d = cornell.load_depth(paths["depth_tiff"])
+    d[2, :5] = np.nan
+    d[3, 0] = np.inf
+    paths["depth_tiff"].unlink()
+    tifffile.imwrite(paths["depth_tiff"], d)
+    s = cornell.load_sample(tmp_path, 1)
+    assert s["meta"]["depth_missing"] == 6 and np.all(s["depth"][2, :5] == 0) and s["depth"][3, 0] == 0
+    d[4, 4] = 5e29  # a corrupt TIFF
+    paths["depth_tiff"].unlink()
+    tifffile.imwrite(paths["depth_tiff"], d)
+    with pytest.raises(ValueError, match=r"pcd0001d\.tiff: depth 5e\+29 at \(row 4, col 4\).*0 <= d <= 10\.0 m"):
+        cornell.load_sample(tmp_path, 1)
+
+
+def test_load_sample_counts_missing_point_cloud_pixels(tmp_path):
+    rgb = np.zeros((2, 3, 3), np.uint8)
+    cv2.imwrite(str(tmp_path / "pcd0400r.png"), rgb)
+    (tmp_path / "pcd0400cpos.txt").write_text("0 0\n1 0\n1 1\n0 1\n")
+    write_pcd(tmp_path / "pcd0400.txt", [(0, 0, 800, 0, 0), ("nan", "nan", "nan", 0, 1), (0, 0, 900, 0, 4)])
+    s = cornell.load_sample(tmp_path, 400)
+    assert s["meta"]["depth_missing"] == 4 and s["meta"]["depth_source"] == "pcd" and np.all(s["depth"] > 0)
+
+
+def _sample_with_meta(tmp_path, text=None, data=None):
+    paths = cornell.save_sample(tmp_path, 7, make_sample(seed=7))
+    if data is not None:
+        paths["meta"].write_bytes(data)
+    elif text is not None:
+        paths["meta"].write_text(text)
+    return paths["meta"]
+
+
+def _meta_doc(**change):
+    s = make_sample(seed=7)
+    doc = {"version": 1, "K": s["K"].tolist(), "objects": [{"id": 3, "class": "thing0"}, {"id": 5, "class": "thing1"}],
+           "meta": {"light": "dark"}}
+    doc.update(change)
+    return json.dumps(doc)
+
+
+@pytest.mark.parametrize(
+    "make, why",
+    [
+        (lambda: ("[" * 100_000 + "]" * 100_000).encode(), "nested too deeply"),  # RecursionError before
+        (lambda: _meta_doc(K=[[10**400, 0, 0], [0, 1, 0], [0, 0, 1]]).encode(), "K: expected a finite 3x3 .* real"),
+        (lambda: ('{"K": ' + "9" * 5000 + "}").encode(), "unreadable JSON value"),  # an int too long to parse
+        (lambda: _meta_doc().encode("utf-16"), "not UTF-8"),  # UnicodeDecodeError before
+        (lambda: _meta_doc(K="eye").encode(), "K: expected a finite 3x3 intrinsics matrix, got 'eye'"),
+        (lambda: _meta_doc(K=[[0, 0, 1], [0, 1, 0], [0, 0, 1]]).encode(), "K: focal lengths must be positive"),
+        (lambda: _meta_doc(objects=[{"id": 10**30, "class": "a"}]).encode(), r"objects\[0\]\['id'\] must be an integer in 1..65535"),
+        (lambda: _meta_doc(objects=[{"id": True, "class": "a"}]).encode(), r"objects\[0\]\['id'\]"),
+        (lambda: _meta_doc(objects=[{"id": 3, "class": 7}, {"id": 5}]).encode(), r"objects\[0\]\['class'\] must be a string"),
+        (lambda: _meta_doc(meta=[1, 2]).encode(), "'meta' must be a JSON object"),
+        (lambda: b"[1, 2]", "expected a JSON object at the top level"),
+        (lambda: b'{"K": [1, 2', r"line 1: invalid JSON"),
+    ],
+)
+def test_load_sample_bad_meta_json_names_the_file(tmp_path, make, why):
+    meta = _sample_with_meta(tmp_path, data=make())
+    with pytest.raises(ValueError, match=why) as err:
+        cornell.load_sample(tmp_path, 7)
+    assert str(meta) in str(err.value)
+
+
+def test_load_sample_objects_without_class_get_unknown(tmp_path):
+    _sample_with_meta(tmp_path, text=_meta_doc(objects=[{"id": 3}, {"id": 5, "class": "cup"}]))
+    objs = cornell.load_sample(tmp_path, 7)["objects"]
+    assert [o["class"] for o in objs] == ["unknown", "cup"]

@@ -142,3 +142,42 @@ def test_missing_file_and_wrong_shape(tmp_path):
         jacquard.load_sample(prefix)
     with pytest.raises(ValueError, match="depth"):
         jacquard.load_sample(prefix, depth="both")
+
+
+# --------------------------------------------------------------------------- sanity checks (issue 9, section 3)
+
+
+@pytest.mark.parametrize(
+    "line, why",
+    [
+        ("8;8;30;-6;2", r"the opening \(width\) must be > 0"),  # a negative width loaded silently before
+        ("8;8;30;0;2", r"the opening \(width\) must be > 0"),
+        ("8;8;30;6;-2", "the jaw size must be > 0"),
+        ("8;1e300;30;6;2", "x, y, opening and jaw must be within 1e\\+06 px"),
+        ("8;8;1e300;6;2", r"theta must be an angle in degrees within \[-360, 360\]"),
+        ("8;8;30;inf;2", "NaN or inf"),
+    ],
+)
+def test_load_grasps_refuses_bad_lines_naming_file_and_line(tmp_path, line, why):
+    p = tmp_path / "0_x_grasps.txt"
+    p.write_text("8;8;30;6;2\n\n" + line + "\n")
+    with pytest.raises(ValueError, match=rf"0_x_grasps\.txt, line 3: {why}"):
+        jacquard.load_grasps(p)
+
+
+def test_load_sample_depth_rule(tmp_path):
+    """Stereo's -1 and NaN are missing (0.0, counted); any other negative, or 1e30 m, is an error naming the file."""
+    prefix = tmp_path / "2_q"
+    _, perfect, stereo, _ = write_scene(prefix)
+    s = jacquard.load_sample(prefix, depth="stereo")
+    assert s["meta"]["depth_missing"] == 4 and np.all(s["depth"][0, :4] == 0)
+    assert jacquard.load_sample(prefix)["meta"]["depth_missing"] == 0
+    for bad, kind in ((-0.5, "stereo"), (1e30, "perfect"), (np.nan, "perfect")):
+        d = (stereo if kind == "stereo" else perfect).copy()
+        d[3, 3] = bad
+        Image.fromarray(d).save(f"{prefix}_{kind}_depth.tiff", compression="tiff_lzw")
+        if np.isnan(bad):
+            assert jacquard.load_sample(prefix, depth=kind)["meta"]["depth_missing"] == 1
+            continue
+        with pytest.raises(ValueError, match=rf"2_q_{kind}_depth\.tiff: depth .* at \(row 3, col 3\).*0 <= d <= 10\.0 m"):
+            jacquard.load_sample(prefix, depth=kind)

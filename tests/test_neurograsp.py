@@ -315,3 +315,148 @@ def test_meta_json_layout(tmp_path):
     doc = json.loads((tmp_path / "meta.json").read_text())
     assert doc["sensor_size"] == [20, 30] and doc["meta"] == {"light": "light"} and doc["has_depth"] is False
     assert next(neurograsp.load_sequence(tmp_path))["meta"]["sensor_size"] == (20, 30)
+
+
+# --------------------------------------------------------------------------- sanity checks (issue 9, section 3)
+
+
+@pytest.mark.parametrize(
+    "text, fmt, line",
+    [
+        ("0.1 0 0 1\n1e300 0 0 1\n", "auto", 2),  # became -2^63 before, and slipped past the sort check
+        ("0.1 0 0 1\n9.3e12 0 0 1\n", "auto", 2),  # 9.3e18 us > 2^63
+        ("0.1 0 0 1\n-1e300 0 0 1\n", "auto", 2),
+        ("10 0 0 1\n9300000000000000000 0 0 1\n", "microseconds", 2),  # fits int64, but beyond 2^53 us
+        ("10 0 0 1\n99999999999999999999 0 0 1\n", "microseconds", 2),  # does not fit int64
+    ],
+)
+def test_load_events_out_of_range_times_name_the_line(tmp_path, text, fmt, line):
+    p = tmp_path / "events.txt"
+    p.write_text(text)
+    with pytest.raises(ValueError, match=rf"events\.txt, line {line}: .*(out of range|64 bits)"):
+        neurograsp.load_events(p, format=fmt)
+
+
+def test_load_events_largest_time_still_loads(tmp_path):
+    p = tmp_path / "events.txt"
+    p.write_text(f"0 0 0 1\n{2**53} 0 0 1\n")
+    assert neurograsp.load_events(p)["t"].tolist() == [0, 2**53]
+    p.write_text(f"0 0 0 1\n{2**53 + 1} 0 0 1\n")
+    with pytest.raises(ValueError, match="line 2"):
+        neurograsp.load_events(p)
+
+
+def _saved(tmp_path, **kw):
+    frames, t_us, labels, ev, depth = make_sequence(seed=11, T=2)
+    neurograsp.save_sequence(tmp_path, frames, t_us, labels, ev, depth=depth, **kw)
+    return ev
+
+
+def test_load_sequence_event_off_the_sensor(tmp_path):
+    """x = 400 on a 346-wide sensor (here x = 12 on 12 columns) was accepted before; now events.txt and its line."""
+    ev = _saved(tmp_path, sensor_size=(10, 12))
+    lines = (tmp_path / "events.txt").read_text().splitlines()
+    t, _, y, p = lines[5].split()
+    lines[5] = f"{t} 12 {y} {p}"
+    (tmp_path / "events.txt").write_text("\n".join(lines) + "\n")
+    with pytest.raises(ValueError, match=r"events\.txt, line 6: x = 12 is outside the sensor"):
+        neurograsp.load_sequence(tmp_path)
+    assert len(list(neurograsp.load_sequence(tmp_path, sensor_size=(10, 13)))) == 2  # a wider sensor takes it
+    assert ev.size
+
+
+def test_load_sequence_event_off_the_frame_without_meta(tmp_path):
+    _saved(tmp_path)
+    (tmp_path / "meta.json").unlink()
+    (tmp_path / "events.txt").write_text("0 0 0 1\n5 3 10 1\n")
+    with pytest.raises(ValueError, match=r"events\.txt, line 2: y = 10 is outside the sensor"):
+        list(neurograsp.load_sequence(tmp_path))
+
+
+@pytest.mark.parametrize("bad", [[346, 260, 2], [0, 0], "260x346", [100000, 100000], [10.0, 12.0], [True, 12]])
+def test_sensor_size_refused(tmp_path, bad):
+    _saved(tmp_path)
+    with pytest.raises(ValueError, match=r"^sensor_size: "):
+        neurograsp.load_sequence(tmp_path, sensor_size=bad)
+    doc = json.loads((tmp_path / "meta.json").read_text())
+    doc["sensor_size"] = bad
+    (tmp_path / "meta.json").write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match=r"meta\.json: sensor_size: "):
+        neurograsp.load_sequence(tmp_path)
+    with pytest.raises(ValueError, match=r"^sensor_size: "):
+        _saved(tmp_path / "other", sensor_size=bad)
+
+
+def test_load_sequence_nan_depth_is_counted(tmp_path):
+    """A NaN depth TIFF was reported with depth_missing=False; now the NaN readings are 0.0 and counted."""
+    _saved(tmp_path)
+    p = tmp_path / "depth" / "frame_000001.tiff"
+    d = np.full((10, 12), np.nan, np.float32)
+    d[0, 0] = 0.5
+    p.unlink()
+    tifffile_write(p, d)
+    s = list(neurograsp.load_sequence(tmp_path))
+    assert s[0]["meta"]["depth_missing"] == 0 and s[1]["meta"]["depth_missing"] == 119
+    assert s[1]["depth"][0, 0] == 0.5 and np.count_nonzero(s[1]["depth"]) == 1
+    d[0, 0] = 1e30
+    p.unlink()
+    tifffile_write(p, d)
+    with pytest.raises(ValueError, match=r"frame_000001\.tiff: depth 1e\+30 .*0 <= d <= 10\.0 m"):
+        list(neurograsp.load_sequence(tmp_path))
+
+
+def tifffile_write(p, d):
+    from course_lib.datasets import _fileio
+
+    _fileio.write_float_tiff(p, d)
+
+
+def test_load_sequence_missing_depth_file_when_meta_says_depth(tmp_path):
+    _saved(tmp_path)
+    (tmp_path / "depth" / "frame_000000.tiff").unlink()
+    with pytest.raises(FileNotFoundError, match=r"frame_000000\.tiff: no such file .*says the sequence has depth"):
+        neurograsp.load_sequence(tmp_path)
+
+
+def test_load_sequence_empty_timestamps(tmp_path):
+    """An empty timestamps.txt crashed with IndexError."""
+    _saved(tmp_path)
+    (tmp_path / "timestamps.txt").write_text("")
+    with pytest.raises(ValueError, match=r"timestamps\.txt: no frames"):
+        neurograsp.load_sequence(tmp_path)
+
+
+@pytest.mark.parametrize(
+    "doc, why",
+    [
+        ({"K": "eye"}, "meta.json: K: expected a finite 3x3"),
+        ({"K": [[10**400, 0, 0], [0, 1, 0], [0, 0, 1]]}, "meta.json: K: "),
+        ({"has_depth": "yes"}, "'has_depth' must be true or false"),
+        ({"meta": 3}, "'meta' must be a JSON object"),
+    ],
+)
+def test_load_sequence_bad_meta_json(tmp_path, doc, why):
+    _saved(tmp_path)
+    (tmp_path / "meta.json").write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match=why):
+        neurograsp.load_sequence(tmp_path)
+
+
+def test_load_sequence_utf16_or_nested_meta_json(tmp_path):
+    _saved(tmp_path)
+    (tmp_path / "meta.json").write_bytes(json.dumps({"has_depth": True}).encode("utf-16"))
+    with pytest.raises(ValueError, match=r"meta\.json: not UTF-8"):
+        neurograsp.load_sequence(tmp_path)
+    (tmp_path / "meta.json").write_text("[" * 50_000 + "]" * 50_000)
+    with pytest.raises(ValueError, match=r"meta\.json: JSON nested too deeply"):
+        neurograsp.load_sequence(tmp_path)
+
+
+def test_load_labels_rectangle_rule(tmp_path):
+    p = tmp_path / "frame_000000.txt"
+    p.write_text("0 0 4 0 4 2 0 2\n0 0 10 0 10 5 3 5\n")
+    with pytest.raises(ValueError, match=r"frame_000000\.txt, line 2: these four corners are not a rectangle"):
+        neurograsp.load_labels(p)
+    p.write_text("0 0 4 0 4 2 0 2\n1 1 1 1 1 1 1 1\n")
+    with pytest.warns(UserWarning, match="dropped 1 of 2 rectangles: 1 of zero size"):
+        assert neurograsp.load_labels(p).shape == (1, 5)
