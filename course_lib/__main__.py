@@ -1,40 +1,143 @@
-"""GraspLab's command line: ``python -m course_lib <command> [--help]``.
+"""GraspLab's command line: python -m course_lib COMMAND [--help].
 
-Commands
-  data      build a synthetic dataset (tiny, small or full) in Cornell layout
-  train     train a detector (lenz: the SSAE sliding-window detector) and save its checkpoint
-  evaluate  score a detector on a dataset with the rectangle metric
-  doctor    say which optional parts (Open3D, torch) work on this machine
-
-More commands (grade, release) arrive with the issues that need them.
+Every argument is checked before any work starts.  A user error (a bad argument, a missing
+file or data set) prints one line, ``error: ...``, and exits with status 2; Ctrl-C prints one
+line saying how to resume and exits with 130.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
+from pathlib import Path
 
-
-def _cmd_data(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
-    from course_lib.datasets import synthetic
-
-    out = Path(args.out)
-    size = int(args.size) if args.size.isdigit() else args.size
-    target = out / args.size if args.size in synthetic.BUILD_SIZES else out
-    print(f"building the {args.size!r} synthetic set into {target} (seed {args.seed})")
-    synthetic.build(target, size, seed=args.seed, overwrite=args.overwrite, progress=not args.no_progress,
-                    sequences=args.sequences)
-    print(f"done: {target}")
-    return 0
-
+DESCRIPTION = "GraspLab's command line: build data, train and score grasp detectors, check the set-up."
+EXIT_USER_ERROR = 2
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, what a shell reports for Ctrl-C
+MAX_THREADS = 1024
 
 DETECTORS = {
     "mask_centre": "one grasp at each object mask's centre, the train split's mean size, angle 0",
     "lenz": "Lenz's SSAE sliding-window detector (cascade search), from --checkpoint "
-            "(default data/checkpoints/lenz.pt, made by `train lenz`)",
+            "(default data/checkpoints/lenz.pt, made by 'train lenz')",
 }
+
+# What Ctrl-C prints, per command: how to go on.
+RESUME_HINT = {
+    "data": "the build is resumable: run the same command again to finish it",
+    "train": "train lenz does not resume: nothing was written; run the same command again to start over "
+             "(--scenes, --epochs and the sizes make it quicker)",
+    "evaluate": "nothing was written; run the same command again",
+    "doctor": "nothing was written",
+}
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line: ``error: <message> (see <prog> --help)``."""
+
+    def error(self, message):
+        self.exit(EXIT_USER_ERROR, f"error: {message} (see {self.prog} --help)\n")
+
+
+# ----------------------------------------------------------------------------- argument types
+def _int_in(low: int, high: int | None = None, what: str = "an integer"):
+    """An argparse type: an integer in [low, high]."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+        if value < low or (high is not None and value > high):
+            bound = f">= {low}" if high is None else f"from {low} to {high:,}"
+            raise argparse.ArgumentTypeError(f"expected {what} {bound}, got {text}")
+        return value
+    return parse
+
+
+def _fraction(text: str) -> float:
+    """An argparse type: a number strictly between 0 and 1."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number between 0 and 1, got {text!r}") from None
+    if not 0.0 < value < 1.0:
+        raise argparse.ArgumentTypeError(f"expected a number strictly between 0 and 1, got {text}")
+    return value
+
+
+def _smoothing(text: str) -> float:
+    """An argparse type: a label-smoothing share in [0, 1)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1), got {text!r}") from None
+    if not 0.0 <= value < 1.0:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1), got {text}")
+    return value
+
+
+def _int_list(text: str) -> tuple[int, ...]:
+    try:
+        vals = tuple(int(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers such as 50,50, got {text!r}") from None
+    if not vals or min(vals) < 1:
+        raise argparse.ArgumentTypeError(f"expected positive integers, got {text!r}")
+    return vals
+
+
+def _build_size(text: str) -> str | int:
+    """--size: a named size or a number of scenes up to the builder's maximum."""
+    from course_lib.datasets import synthetic
+
+    if text in synthetic.BUILD_SIZES:
+        return text
+    return _int_in(1, synthetic.MAX_SCENES, f"one of {', '.join(synthetic.BUILD_SIZES)} or a number of scenes")(text)
+
+
+def _sequence_count(text: str) -> int:
+    from course_lib.datasets import synthetic
+
+    return _int_in(0, synthetic.MAX_SEQUENCES, "a number of sequences")(text)
+
+
+def _check_writable(path: Path, overwrite: bool) -> None:
+    """Refuse, before any work, an output file that exists (without overwrite) or cannot be written."""
+    if path.is_dir():
+        raise ValueError(f"--out: {path} is a folder; give a file name such as {path / 'lenz.pt'}")
+    if path.exists() and not overwrite:
+        raise FileExistsError(f"{path}: exists; pass --overwrite to replace it")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path.parent, prefix=".write-test-"):
+            pass
+    except OSError as err:
+        raise ValueError(f"--out: cannot write {path} ({err.strerror or err}); choose another path") from None
+
+
+def _check_build_folder(target: Path) -> None:
+    """Refuse, before any work, a --out that is a file or a folder holding files GraspLab did not build."""
+    if target.exists() and not target.is_dir():
+        raise ValueError(f"--out: {target} is a file, not a folder")
+    if target.is_dir() and any(target.iterdir()) and not (target / "manifest.json").is_file():
+        raise ValueError(f"--out: {target} holds files that are not a GraspLab build (no manifest.json); "
+                         "data writes only into a new or empty folder or over its own build (--overwrite "
+                         "never replaces other files)")
+
+
+# ----------------------------------------------------------------------------- commands
+def _cmd_data(args: argparse.Namespace) -> int:
+    from course_lib.datasets import synthetic
+
+    out = Path(args.out)
+    target = out / args.size if isinstance(args.size, str) else out
+    _check_build_folder(target)
+    print(f"building the {str(args.size)!r} synthetic set into {target} (seed {args.seed})")
+    synthetic.build(target, args.size, seed=args.seed, overwrite=args.overwrite, progress=not args.no_progress,
+                    sequences=args.sequences)
+    print(f"done: {target}")
+    return 0
 
 
 def _make_detector(name: str, checkpoint, train_samples):
@@ -52,96 +155,107 @@ def _make_detector(name: str, checkpoint, train_samples):
     raise ValueError(f"--model: unknown detector {name!r}; choose from {sorted(DETECTORS)}")
 
 
-def _int_list(text: str) -> tuple[int, ...]:
-    try:
-        vals = tuple(int(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated integers such as 50,50, got {text!r}") from None
-    if not vals or min(vals) < 1:
-        raise argparse.ArgumentTypeError(f"expected positive integers, got {text!r}")
-    return vals
-
-
 def _cmd_train_lenz(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     import numpy as np
 
     from course_lib import datasets
-    from course_lib.lenz.detector import evaluate_detector, split_scenes, train_lenz
+    from course_lib.lenz.detector import split_scenes
 
     out = Path(args.out)
-    if out.exists() and not args.overwrite:
-        raise FileExistsError(f"{out}: exists; pass --overwrite to replace it")
+    _check_writable(out, args.overwrite)
     if args.threads:
         import torch
 
         torch.set_num_threads(args.threads)
     ds = datasets.load(args.data)
-    name = args.data or "$COURSE_DATA"
-    print(f"training the Lenz detector on {name} ({len(ds)} scenes), seed {args.seed}")
+    print(f"training the Lenz detector on {args.data or '$COURSE_DATA'} ({len(ds)} scenes), seed {args.seed}")
     parts = split_scenes(ds, seed=args.seed, ratio=args.ratio, val_fraction=args.val_fraction)
-    rng = np.random.default_rng(args.seed)
     train_pos = parts["train"]
     if args.scenes is not None and args.scenes < len(train_pos):
-        train_pos = np.sort(rng.choice(train_pos, args.scenes, replace=False))
-    subset = lambda pos: datasets.load(args.data, split=[ds.indices[int(i)] for i in pos])  # noqa: E731
-    val_pos = parts["val"][: args.val_scenes]
-    test_pos = parts["test"]
+        train_pos = np.sort(np.random.default_rng(args.seed).choice(train_pos, args.scenes, replace=False))
+    val_pos, test_pos = parts["val"][: args.val_scenes], parts["test"]
     print(f"object-wise split (synthetic objects are unique per scene, so in effect image-wise): "
           f"{len(parts['train'])} train ({len(train_pos)} used), {len(parts['val'])} validation "
           f"({len(val_pos)} used), {len(test_pos)} test scenes")
-    log = None if args.no_progress else print
-    det = train_lenz(
-        subset(train_pos), val_samples=subset(val_pos) if len(val_pos) else None, kind=args.kind,
-        size=args.patch_size, small_sizes=args.small_sizes, large_sizes=args.large_sizes,
-        pretrain=not args.no_pretrain, structured=not args.no_structured, mask_scaling=not args.no_mask_scaling,
-        n_random=args.random_negatives, n_unlabelled=args.unlabelled, max_pretrain_patches=args.pretrain_patches,
-        pretrain_epochs=args.pretrain_epochs, finetune_epochs=args.epochs, hard_negative_rounds=args.hard_negatives,
-        hard_negative_scenes=args.hard_negative_scenes, label_smoothing=args.label_smoothing, seed=args.seed,
-        progress=not args.no_progress, log=log or (lambda msg: None))
-    # held-out report: test scenes with at least one positive grasp (none can be right on the others)
-    test = subset(test_pos)
-    keep = [i for i in range(len(test)) if len(test[i]["grasps"])]
-    n_without = len(test) - len(keep)
-    if args.test_scenes is not None:
-        keep = keep[: args.test_scenes]
-    if keep:
-        held = datasets.load(args.data, split=[test.indices[i] for i in keep])
-        r = evaluate_detector(det, held, search=args.search, progress=not args.no_progress)
-        det.info["test_accuracy"] = float(r["accuracy"])
-        det.info["test_scenes"] = int(r["n_images"])
-        print(f"held-out top-1 accuracy ({args.search}, rectangle metric): {r['accuracy']:.3f} "
-              f"({r['n_correct']}/{r['n_images']} test scenes with a positive grasp; the {n_without} without one "
-              f"are left out); "
-              f"{r['seconds_per_image']:.2f} s and {r['evaluations_per_image']:.0f} network evaluations per image")
+    subset = lambda pos: datasets.load(args.data, split=[ds.indices[int(i)] for i in pos])  # noqa: E731
+    det = _train_lenz(args, subset(train_pos), subset(val_pos) if len(val_pos) else None)
+    _report_held_out(args, det, subset(test_pos))
     det.save(out, overwrite=args.overwrite)
     print(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB); training took {det.info['seconds']['total']:.0f} s")
     return 0
 
 
-def _cmd_evaluate(args: argparse.Namespace) -> int:
+def _train_lenz(args: argparse.Namespace, train, val):
+    from course_lib.lenz.detector import train_lenz
+
+    return train_lenz(
+        train, val_samples=val, kind=args.kind,
+        size=args.patch_size, small_sizes=args.small_sizes, large_sizes=args.large_sizes,
+        pretrain=not args.no_pretrain, structured=not args.no_structured, mask_scaling=not args.no_mask_scaling,
+        n_random=args.random_negatives, n_unlabelled=args.unlabelled, max_pretrain_patches=args.pretrain_patches,
+        pretrain_epochs=args.pretrain_epochs, finetune_epochs=args.epochs, hard_negative_rounds=args.hard_negatives,
+        hard_negative_scenes=args.hard_negative_scenes, label_smoothing=args.label_smoothing, seed=args.seed,
+        progress=not args.no_progress, log=(lambda msg: None) if args.no_progress else print)
+
+
+def _report_held_out(args: argparse.Namespace, det, test) -> None:
+    """Score ``det`` on the test scenes with at least one positive grasp (none can be right on the others)."""
+    from course_lib import datasets
+    from course_lib.lenz.detector import evaluate_detector
+
+    keep = [i for i in range(len(test)) if len(test[i]["grasps"])]
+    n_without = len(test) - len(keep)
+    if args.test_scenes is not None:
+        keep = keep[: args.test_scenes]
+    if not keep:
+        return
+    held = datasets.load(args.data, split=[test.indices[i] for i in keep])
+    r = evaluate_detector(det, held, search=args.search, progress=not args.no_progress)
+    det.info["test_accuracy"] = float(r["accuracy"])
+    det.info["test_scenes"] = int(r["n_images"])
+    print(f"held-out top-1 accuracy ({args.search}, rectangle metric): {r['accuracy']:.3f} "
+          f"({r['n_correct']}/{r['n_images']} test scenes with a positive grasp; the {n_without} without one "
+          f"are left out); "
+          f"{r['seconds_per_image']:.2f} s and {r['evaluations_per_image']:.0f} network evaluations per image")
+
+
+def _evaluation_split(args: argparse.Namespace, ds):
+    """(train positions, scored positions, how the split was made, why this side is scored)."""
     import numpy as np
 
-    from course_lib import datasets, metrics
     from course_lib.datasets import splits
 
-    ds = datasets.load(args.data)
     if args.model == "lenz":
         # the split `train lenz` trained on: object-wise, by the same seed and ratio (validation on the train side)
         from course_lib.lenz.detector import split_scenes
 
         parts = split_scenes(ds, seed=args.seed, ratio=args.ratio)
         train, test = np.sort(np.concatenate([parts["train"], parts["val"]])), parts["test"]
-        how = "object-wise, as `train lenz` splits"
+        how = "object-wise, as train lenz splits"
+        fitted = "the checkpoint was trained on the train side"
     else:
         train, test = splits.image_wise(len(ds), ratio=args.ratio, seed=args.seed)
         how = "image-wise"
-    chosen = {"test": test, "train": train, "all": range(len(ds))}[args.split]
-    name = args.data or "$COURSE_DATA"
-    print(f"evaluating {args.model!r} on {name}: {len(chosen)} images, {args.split} split "
-          f"({how}, {args.ratio:.0%} train, seed {args.seed})")
+        fitted = f"{args.model} is fitted on the {len(train)} train images"
+    chosen = {"test": test, "train": train, "all": np.arange(len(ds))}[args.split]
+    why = {
+        "test": f"{fitted}, so only the held-out images are a fair score; --split all scores every image, "
+                "as notebook 01 does",
+        "train": f"{fitted}: this score flatters it",
+        "all": f"{fitted}, so this score includes images it was fitted on (notebook 01 scores all, too)",
+    }[args.split]
+    return train, chosen, how, why
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from course_lib import datasets, metrics
+
+    ds = datasets.load(args.data)
+    train, chosen, how, why = _evaluation_split(args, ds)
     detector = _make_detector(args.model, args.checkpoint, [ds[int(i)] for i in train])
+    print(f"evaluating {args.model!r} on {args.data or '$COURSE_DATA'}: {len(chosen)} images, {args.split} split "
+          f"of {len(ds)} ({how}, {args.ratio:.0%} train, seed {args.seed})")
+    print(f"why this split: {why}")
     trained = getattr(detector, "info", {}).get("seed")
     if trained is not None and trained != args.seed and args.split == "test":
         print(f"note: the checkpoint was trained on the split of seed {trained}; with --seed {args.seed} "
@@ -170,26 +284,28 @@ def _cmd_doctor(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m course_lib", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = parser.add_subparsers(dest="command", required=True, metavar="command")
-
-    p = sub.add_parser("data", help="build a synthetic dataset", description=(
+# ----------------------------------------------------------------------------- the parser
+def _add_data(sub) -> None:
+    p = sub.add_parser("data", help="build a synthetic dataset (tiny, small, full or a number of scenes)", description=(
         "Render a synthetic tabletop dataset in Cornell layout (pcdXXXXr.png, d.tiff, cpos/cneg, mask, meta), "
         "plus event sequences from the DVS emulator in the NeuroGrasp layout (events.txt, frames, timestamps, labels). "
         "Sizes: tiny (32 scenes), small (about 1,000), full (8,753, the NeuroGrasp size), or a number. "
         "The build is resumable: run the same command again to finish an interrupted one."))
-    p.add_argument("--size", default="small", help="tiny, small, full, or a number of scenes (default: small)")
+    p.add_argument("--size", default="small", type=_build_size,
+                   help="tiny, small, full, or a number of scenes (default: small)")
     p.add_argument("--out", default="data/generated", help="parent folder; a named size goes into OUT/SIZE (default: data/generated)")
-    p.add_argument("--seed", type=int, default=0, help="base seed; scene i is drawn from it deterministically (default: 0)")
-    p.add_argument("--sequences", type=int, default=None, help=(
+    p.add_argument("--seed", type=_int_in(0, what="a seed"), default=0,
+                   help="base seed; scene i is drawn from it deterministically (default: 0)")
+    p.add_argument("--sequences", type=_sequence_count, default=None, help=(
         "how many event sequences (NeuroGrasp layout, in OUT/SIZE/sequences) to emulate as well "
         "(default: tiny 8, small 100, full 1000, a number of scenes 0)"))
-    p.add_argument("--overwrite", action="store_true", help="replace a folder that holds something else")
+    p.add_argument("--overwrite", action="store_true", help="replace a previous GraspLab build in that folder")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_data)
 
-    p = sub.add_parser("train", help="train a detector", description=(
+
+def _add_train(sub) -> None:
+    p = sub.add_parser("train", help="train a detector (lenz) and save its checkpoint", description=(
         "Train a detector and save its checkpoint.  Models: lenz (Lenz et al. 2015's SSAE sliding-window detector)."))
     models = p.add_subparsers(dest="model", required=True, metavar="model")
     q = models.add_parser("lenz", help="Lenz's SSAE sliding-window detector", formatter_class=argparse.ArgumentDefaultsHelpFormatter,
@@ -200,62 +316,91 @@ def build_parser() -> argparse.ArgumentParser:
         "held-out top-1 accuracy on every test scene with a positive grasp, and write the checkpoint.  With the "
         "defaults on the small set this takes about 5 minutes on 2 CPU cores (2 of them the held-out report); "
         "--scenes, --epochs, --small-sizes, --large-sizes and --test-scenes make it quicker."))
+    count, positive = _int_in(0, what="a count"), _int_in(1, what="an integer")
     q.add_argument("--data", default="small", help="dataset name (tiny, small, full) or folder")
     q.add_argument("--out", default="data/checkpoints/lenz.pt", help="checkpoint to write")
     q.add_argument("--overwrite", action="store_true", help="replace --out if it exists (otherwise refuse)")
-    q.add_argument("--seed", type=int, default=0, help="seed of the split, the patches and the networks")
-    q.add_argument("--ratio", type=float, default=0.8, help="train share of the objects (object-wise split)")
-    q.add_argument("--val-fraction", type=float, default=0.1, help="share of the train side held out for validation")
-    q.add_argument("--scenes", type=int, default=None, help="train on this many of the training scenes, drawn with the seed (default: all)")
-    q.add_argument("--val-scenes", type=int, default=40, help="validation scenes scored at the end of training")
-    q.add_argument("--test-scenes", type=int, default=None, help="held-out scenes to report on (default: all)")
+    q.add_argument("--seed", type=_int_in(0, what="a seed"), default=0, help="seed of the split, the patches and the networks")
+    q.add_argument("--ratio", type=_fraction, default=0.8, help="train share of the objects (object-wise split)")
+    q.add_argument("--val-fraction", type=_fraction, default=0.1, help="share of the train side held out for validation")
+    q.add_argument("--scenes", type=positive, default=None, help="train on this many of the training scenes, drawn with the seed (default: all)")
+    q.add_argument("--val-scenes", type=count, default=40, help="validation scenes scored at the end of training")
+    q.add_argument("--test-scenes", type=count, default=None, help="held-out scenes to report on (default: all)")
     q.add_argument("--kind", choices=["lenz", "wang"], default="lenz", help="channels: Lenz's 7 or Wang's 9")
-    q.add_argument("--patch-size", type=int, default=24, help="patch side in pixels")
+    q.add_argument("--patch-size", type=_int_in(4, 256, "a patch side"), default=24, help="patch side in pixels")
     q.add_argument("--small-sizes", type=_int_list, default=(50, 50), help="hidden units of the small network")
     q.add_argument("--large-sizes", type=_int_list, default=(200, 200), help="hidden units of the large network")
-    q.add_argument("--pretrain-epochs", type=int, default=5, help="SSAE pre-training epochs per layer")
-    q.add_argument("--epochs", type=int, default=8, help="fine-tuning epochs (15 overfit on the validation scenes)")
-    q.add_argument("--label-smoothing", type=float, default=0.0, help="fine-tune towards y * (1 - e) + e / 2 instead of the 0/1 labels (default 0: off; 0.1-0.3 moved the validation scenes by 1-2 of 80, within the run-to-run spread)")
-    q.add_argument("--hard-negatives", type=int, default=0, help="rounds of hard-negative mining (0: none; 2 did not help on the validation scenes)")
-    q.add_argument("--hard-negative-scenes", type=int, default=100, help="training scenes mined per round")
-    q.add_argument("--random-negatives", type=int, default=48, help="random rectangles on the objects per scene")
-    q.add_argument("--unlabelled", type=int, default=16, help="extra unlabelled rectangles per scene for pre-training")
-    q.add_argument("--pretrain-patches", type=int, default=20000, help="at most this many patches pre-train")
+    q.add_argument("--pretrain-epochs", type=count, default=5, help="SSAE pre-training epochs per layer")
+    q.add_argument("--epochs", type=count, default=8, help="fine-tuning epochs (15 overfit on the validation scenes)")
+    q.add_argument("--label-smoothing", type=_smoothing, default=0.0, help="fine-tune towards y * (1 - e) + e / 2 instead of the 0/1 labels (default 0: off; 0.1-0.3 moved the validation scenes by 1-2 of 80, within the run-to-run spread)")
+    q.add_argument("--hard-negatives", type=count, default=0, help="rounds of hard-negative mining (0: none; 2 did not help on the validation scenes)")
+    q.add_argument("--hard-negative-scenes", type=positive, default=100, help="training scenes mined per round")
+    q.add_argument("--random-negatives", type=count, default=48, help="random rectangles on the objects per scene")
+    q.add_argument("--unlabelled", type=count, default=16, help="extra unlabelled rectangles per scene for pre-training")
+    q.add_argument("--pretrain-patches", type=positive, default=20000, help="at most this many patches pre-train")
     q.add_argument("--no-pretrain", action="store_true", help="skip SSAE pre-training (random init, fine-tuned only)")
     q.add_argument("--no-structured", action="store_true", help="drop Lenz's multimodal structured penalty")
     q.add_argument("--no-mask-scaling", action="store_true", help="drop the whitening's visible-fraction scaling")
     q.add_argument("--search", choices=["cascade", "exhaustive", "closed_loop"], default="cascade",
                    help="search used for the held-out report")
-    q.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
+    q.add_argument("--threads", type=_int_in(1, MAX_THREADS, "a number of threads"),
+                   default=None, help="torch threads (default: torch's choice)")
     q.add_argument("--no-progress", action="store_true", help="no progress bars or notes")
     q.set_defaults(func=_cmd_train_lenz)
 
+
+def _add_evaluate(sub) -> None:
     p = sub.add_parser("evaluate", help="score a detector with the rectangle metric", description=(
         "Run a detector on a dataset and print top-k accuracy under the rectangle metric "
-        "(IoU > 25% and angle within 30 deg), with the table over IoU and angle thresholds."))
-    p.add_argument("--model", default="mask_centre", help="detector: " + "; ".join(f"{k}: {v}" for k, v in DETECTORS.items()) + " (default: mask_centre)")
+        "(IoU > 25% and angle within 30 deg), with the table over IoU and angle thresholds.  It scores the "
+        "held-out (test) side of a seeded split by default and says which split it scored and why: "
+        "a fitted detector's score on its own training images would flatter it."))
+    p.add_argument("--model", default="mask_centre", choices=sorted(DETECTORS), metavar="MODEL",
+                   help="detector: " + "; ".join(f"{k}: {v}" for k, v in DETECTORS.items()) + " (default: mask_centre)")
     p.add_argument("--checkpoint", default=None, help="checkpoint path for learned detectors")
     p.add_argument("--data", default=None, help="dataset name (tiny, small, full) or folder; default: $COURSE_DATA or tiny")
-    p.add_argument("--split", choices=["test", "train", "all"], default="test", help="which side of the split to score: image-wise, or for lenz the object-wise split `train lenz` uses; a fitted baseline is fitted on train (default: test)")
-    p.add_argument("--ratio", type=float, default=0.8, help="train fraction of the image-wise split (default: 0.8)")
-    p.add_argument("--seed", type=int, default=0, help="split seed (default: 0)")
-    p.add_argument("--top-k", type=int, default=1, help="an image counts correct if any of its top k predictions is (default: 1)")
+    p.add_argument("--split", choices=["test", "train", "all"], default="test", help=(
+        "which images to score: the test or train side of the split (image-wise; for lenz the object-wise "
+        "split train lenz uses; a fitted baseline is fitted on train), or all of them (default: test)"))
+    p.add_argument("--ratio", type=_fraction, default=0.8, help="train fraction of the split (default: 0.8)")
+    p.add_argument("--seed", type=_int_in(0, what="a seed"), default=0, help="split seed (default: 0)")
+    p.add_argument("--top-k", type=_int_in(1, what="a number of predictions"), default=1,
+                   help="an image counts correct if any of its top k predictions is (default: 1)")
     p.add_argument("--criterion", choices=["jaccard", "gt_overlap"], default="jaccard", help="overlap criterion (default: jaccard)")
     p.set_defaults(func=_cmd_evaluate)
 
-    p = sub.add_parser("doctor", help="check optional parts", description="Say whether Open3D and torch import here, and how to fix them if not.")
+
+def _add_doctor(sub) -> None:
+    p = sub.add_parser("doctor", help="say whether the optional parts (Open3D, torch) work here",
+                       description="Say whether Open3D and torch import here, and how to fix them if not.")
     p.add_argument("--quiet", action="store_true", help="print only what is wrong")
     p.set_defaults(func=_cmd_doctor)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of ``python -m course_lib``: one sub-command per entry of ``--help``."""
+    parser = _Parser(prog="python -m course_lib", description=DESCRIPTION,
+                     epilog="python -m course_lib COMMAND --help shows a command's options.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", title="commands")
+    for add in (_add_data, _add_train, _add_evaluate, _add_doctor):
+        add(sub)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    """Run one command; returns the exit status (0 done, 2 a user error, 130 interrupted)."""
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as done:  # --help (0) or a bad argument (2, one line already printed)
+        return done.code
     try:
         return args.func(args)
-    except (ValueError, FileNotFoundError, FileExistsError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+    except (ValueError, OSError) as err:  # OSError: FileNotFoundError, FileExistsError, PermissionError, ...
+        print("error: " + " ".join(str(err).split()), file=sys.stderr)
+        return EXIT_USER_ERROR
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: {RESUME_HINT[args.command]}", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":
