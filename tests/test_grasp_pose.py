@@ -181,3 +181,21 @@ def test_no_valid_points_raise():
 def test_bad_arguments_name_themselves(grasp, kwargs, name):
     with pytest.raises(ValueError, match=name):
         grasp_pose_3d(grasp, _box_scene(K_SMALL), K_SMALL, **kwargs)
+
+
+@pytest.mark.parametrize("value", [np.nan, np.inf, -0.5, 11.0])
+def test_depth_outside_the_rule_raises(value):
+    """The one depth rule (course_lib.checks.check_depth): finite, 0 <= d <= 10 m; even a reading far
+    from the rectangle is refused, since the table plane is fitted on the whole image."""
+    depth = _box_scene(K_SMALL)
+    depth[0, 0] = value
+    with pytest.raises(ValueError, match=r"^depth: .*\(row 0, col 0\)"):
+        grasp_pose_3d([50, 40, 30, 8, 0.0], depth, K_SMALL)
+
+
+def test_a_score_column_is_ignored():
+    """A scored prediction row [x, y, w, h, theta, score] gives the pose of its rectangle."""
+    depth = _box_scene(K_SMALL)
+    a = grasp_pose_3d([50, 40, 30, 8, 0.0], depth, K_SMALL)
+    b = grasp_pose_3d([[50, 40, 30, 8, 0.0, 0.7]], depth, K_SMALL)
+    np.testing.assert_array_equal(a.pose, b.pose)

@@ -195,6 +195,29 @@ def test_gripper_limits_are_arguments_and_reasons_add_up():
     assert re.fullmatch(r"height 1\.\d cm < 2 cm", parts[1]), parts[1]
 
 
+def test_graspability_limits_are_exact():
+    """Each limit decides at its own value: a limit set 5 % to either side of the measured size flips the verdict.
+
+    One 12 x 6 cm box, 4 cm tall (the plane given, so every call sees the same segment):
+    max_opening_m = 0.95 x its short side -> too wide, 1.05 x -> graspable (a limit
+    loosened to 1.2 x max_opening_m would call it graspable both times); the same for
+    min_opening_m (too narrow above 1.0 x) and min_height_m (too flat above 1.0 x).
+    """
+    s = _scene(0, [dict(family="box", pose=(0.0, 0.0, 0.3), size_m=(0.12, 0.06), height_m=0.04)])
+    plane = s["meta"]["table_plane"]
+    (seg,) = _segment(s, plane=plane)
+    assert seg.graspable and abs(seg.short_side_m - 0.06) < 0.006 and abs(seg.height_m - 0.04) < 0.004
+    short, height = seg.short_side_m, seg.height_m
+    cases = [("max_opening_m", short, "max opening", 0.95), ("min_opening_m", short, "min opening", 1.05),
+             ("min_height_m", height, "height", 1.05)]
+    for arg, size, words, bad in cases:
+        for factor in (0.95, 1.05):
+            (g,) = _segment(s, plane=plane, **{arg: size * factor})
+            assert np.array_equal(g.mask, seg.mask) and g.short_side_m == short and g.height_m == height
+            assert g.graspable == (factor != bad), (arg, factor, g.reason)
+            assert (words in g.reason) == (factor == bad), (arg, factor, g.reason)
+
+
 @settings(max_examples=8, deadline=None)
 @given(length=st.floats(0.06, 0.16), width=st.floats(0.03, 0.10), yaw=st.floats(-np.pi, np.pi),
        height=st.floats(0.015, 0.07), x=st.floats(-0.06, 0.06), y=st.floats(-0.04, 0.04))
@@ -297,13 +320,28 @@ def test_an_object_with_no_depth_at_all_is_not_invented():
         assert np.count_nonzero(g.mask & lost) < 0.1 * g.n_pixels
 
 
-def test_nan_and_negative_depth_count_as_missing():
+@pytest.mark.parametrize("value", [np.nan, np.inf, -1.0, 12.0, 1e30])
+def test_depth_outside_the_rule_raises(value):
+    """The one depth rule (course_lib.checks.check_depth): finite and 0 <= d <= 10 m, 0.0 missing.
+    NaN and negative readings used to be taken as missing here without a word."""
     s = sy.render_scene(5, touching=False, families=RELIABLE)
     depth = s["depth"].copy()
-    depth[::7, ::5] = np.nan
-    depth[3::11, ::3] = -1.0
-    segs = segment_objects(s["rgb"], depth, s["K"])
-    assert segs and all(_all_finite(g) for g in segs)
+    depth[7, 5] = value
+    with pytest.raises(ValueError, match=r"^depth: .*\(row 7, col 5\).*0 <= d <= 10"):
+        segment_objects(s["rgb"], depth, s["K"])
+
+
+def test_the_course_data_passes_the_depth_rule_and_segments():
+    """data/tiny, as the loader gives it: every depth meets the rule, and the first scenes segment."""
+    from course_lib.checks import check_depth
+    from course_lib.datasets import load
+
+    ds = load("tiny")
+    for i in range(len(ds)):
+        check_depth(ds[i]["depth"])
+    for i in range(2):
+        segs = segment_objects(ds[i]["rgb"], ds[i]["depth"], ds[i]["K"])
+        assert segs and all(_all_finite(g) for g in segs)
 
 
 def test_same_seed_same_segments_and_the_plane_argument():

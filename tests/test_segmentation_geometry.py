@@ -46,16 +46,32 @@ def test_backproject_golden_pixels():
 
 
 def test_backproject_missing_is_nan():
-    """0.0, NaN, inf and negative readings are all missing: every coordinate NaN, the rest finite."""
+    """0.0 (and -0.0) readings are missing: every coordinate NaN there, the rest finite; the input is untouched."""
     depth = np.full((4, 5), 0.6, np.float32)
-    depth[0, 0], depth[1, 1], depth[2, 2], depth[3, 3] = 0.0, np.nan, np.inf, -1.0
+    depth[0, 0], depth[1, 1], depth[2, 2] = 0.0, -0.0, 0.0
+    before = depth.copy()
     P = backproject(depth, _K(cx=2, cy=2))
     bad = np.zeros((4, 5), bool)
-    bad[[0, 1, 2, 3], [0, 1, 2, 3]] = True
+    bad[[0, 1, 2], [0, 1, 2]] = True
     assert np.all(np.isnan(P[bad]))
     assert np.all(np.isfinite(P[~bad]))
     np.testing.assert_array_equal(np.isfinite(P[..., 2]), ~bad)
-    assert depth[1, 1] != depth[1, 1]  # the caller's array is untouched
+    np.testing.assert_array_equal(depth, before)  # the caller's array is untouched
+    surface_normals(depth, _K(cx=2, cy=2), smooth_px=1)
+    np.testing.assert_array_equal(depth, before)  # nor by the normals
+
+
+@pytest.mark.parametrize("value", [np.nan, np.inf, -np.inf, -1.0, -1e-6, 10.5, 1e30])
+@pytest.mark.parametrize("fn", [backproject, surface_normals])
+def test_depth_outside_the_rule_raises_naming_depth_and_range(fn, value):
+    """The one depth rule (course_lib.checks.check_depth): finite, 0 <= d <= 10 m.  NaN, inf,
+    negative and implausibly large readings used to be quietly taken as missing here."""
+    depth = np.full((6, 7), 0.6, np.float32)
+    depth[2, 3] = value
+    with pytest.raises(ValueError, match=r"^depth: .*\(row 2, col 3\).*0 <= d <= 10"):
+        fn(depth, _K())
+    depth[2, 3] = 10.0  # the end of the range is in it
+    assert np.isfinite(backproject(depth, _K())[2, 3]).all()
 
 
 @settings(max_examples=30, deadline=None)

@@ -9,36 +9,25 @@ the camera).  Pixel ``[v, u]`` (row v, column u) with depth Z is the point
 
 A point map is an (H, W, 3) array of such points, NaN where the depth is
 missing; ``np.isfinite(P[..., 2])`` is its validity mask.
+
+The depth rule is :func:`course_lib.checks.check_depth`'s, the same
+everywhere: every value finite and 0 <= d <= 10 m, 0.0 a missing reading.
+NaN, inf, negative or larger values raise ValueError (they used to be
+taken as missing here without a word).  A depth *file*'s NaN readings are
+turned into 0.0, and counted, by the loaders of ``course_lib.datasets``.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from course_lib.checks import check_depth, check_float, check_int, check_K
+
 __all__ = ["backproject", "surface_normals"]
 
-
-def _check_depth(depth, name: str = "depth") -> np.ndarray:
-    """(H, W) float32 depth with every missing or non-finite reading set to 0.0."""
-    arr = np.asarray(depth)
-    if arr.ndim != 2 or arr.shape[0] < 1 or arr.shape[1] < 1:
-        raise ValueError(f"{name}: expected an (H, W) depth image in metres, got shape {arr.shape}")
-    if not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
-        raise ValueError(f"{name}: expected a float depth image in metres, got dtype {arr.dtype}")
-    arr = arr.astype(np.float32, copy=True)
-    arr[~np.isfinite(arr) | (arr <= 0)] = 0.0
-    return arr
-
-
-def _check_K(K, name: str = "K") -> tuple[float, float, float, float]:
-    """(fx, fy, cx, cy) from a 3x3 pinhole matrix, or ValueError naming ``name``."""
-    arr = np.asarray(K, dtype=np.float64)
-    if arr.shape != (3, 3) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name}: expected a finite 3x3 intrinsics matrix, got shape {arr.shape}")
-    fx, fy, cx, cy = arr[0, 0], arr[1, 1], arr[0, 2], arr[1, 2]
-    if fx <= 0 or fy <= 0:
-        raise ValueError(f"{name}: focal lengths must be positive, got fx={fx}, fy={fy}")
-    return float(fx), float(fy), float(cx), float(cy)
+# old private names, kept until the end of the house issue for code that imported them
+_check_depth = check_depth
+_check_K = check_K
 
 
 def _rays(shape: tuple[int, int], fx: float, fy: float, cx: float, cy: float) -> tuple[np.ndarray, np.ndarray]:
@@ -57,10 +46,12 @@ def _points(z: np.ndarray, ru: np.ndarray, rv: np.ndarray) -> np.ndarray:
 def backproject(depth, K) -> np.ndarray:
     """The point map of a depth image: every pixel as a 3-D point in the camera frame.
 
-    depth: (H, W) float metres, 0.0 (or NaN, inf, negative) for a missing
-    reading.  K: 3x3 intrinsics.  Returns (H, W, 3) float32 metres,
-    ``P[v, u] = ((u - cx) Z / fx, (v - cy) Z / fy, Z)``, all three NaN where
-    the reading is missing (``np.isfinite(P[..., 2])`` is the valid mask).
+    depth: (H, W) float metres, 0.0 for a missing reading, every value
+    finite and in [0, 10] m (``course_lib.checks.check_depth``: NaN, inf,
+    negative or larger values raise ValueError).  K: 3x3 intrinsics.
+    Returns (H, W, 3) float32 metres, ``P[v, u] = ((u - cx) Z / fx,
+    (v - cy) Z / fy, Z)``, all three NaN where the reading is missing
+    (``np.isfinite(P[..., 2])`` is the valid mask).
 
     >>> K = np.array([[100.0, 0, 2], [0, 100.0, 1], [0, 0, 1]])
     >>> depth = np.zeros((3, 5), np.float32)
@@ -71,8 +62,8 @@ def backproject(depth, K) -> np.ndarray:
     >>> bool(np.isnan(P[0, 0]).all())
     True
     """
-    z = _check_depth(depth)
-    fx, fy, cx, cy = _check_K(K)
+    z = check_depth(depth).copy()  # a copy: the missing readings become NaN below
+    fx, fy, cx, cy = check_K(K)
     z[z == 0] = np.nan
     ru, rv = _rays(z.shape, fx, fy, cx, cy)
     return _points(z, ru, rv)
@@ -118,8 +109,9 @@ def _smooth_points(P: np.ndarray, radius: int, max_jump_m: float) -> np.ndarray:
 def surface_normals(depth, K, smooth_px: int = 3, max_jump_m: float = 0.01) -> np.ndarray:
     """Unit surface normals of a depth image, pointing back toward the camera.
 
-    depth: (H, W) float metres, 0.0 missing.  K: 3x3 intrinsics.
-    smooth_px: radius of the edge-aware box filter applied to the point map
+    depth: (H, W) float metres, 0.0 missing (the rule of
+    :func:`backproject`: NaN, inf, negative or over 10 m raise ValueError).
+    K: 3x3 intrinsics.  smooth_px: radius of the edge-aware box filter applied to the point map
     first (0: none); each pixel's point becomes the mean point of the valid
     pixels of its (2 smooth_px + 1)^2 window whose depth is within
     ``max_jump_m`` of its own.  max_jump_m: the largest depth step (metres)
@@ -149,12 +141,11 @@ def surface_normals(depth, K, smooth_px: int = 3, max_jump_m: float = 0.01) -> n
     >>> bool(np.isnan(n[0, 0]).all())                      # the border has no normal
     True
     """
-    z = _check_depth(depth)
-    fx, fy, cx, cy = _check_K(K)
-    if isinstance(smooth_px, bool) or not isinstance(smooth_px, (int, np.integer)) or smooth_px < 0:
-        raise ValueError(f"smooth_px: expected a non-negative integer radius in pixels, got {smooth_px!r}")
-    max_jump_m = float(max_jump_m)
-    if not np.isfinite(max_jump_m) or max_jump_m <= 0:
+    z = check_depth(depth).copy()  # a copy: the missing readings become NaN below
+    fx, fy, cx, cy = check_K(K)
+    smooth_px = check_int(smooth_px, "smooth_px", low=0)
+    max_jump_m = check_float(max_jump_m, "max_jump_m")
+    if not max_jump_m > 0:
         raise ValueError(f"max_jump_m: expected a positive number of metres, got {max_jump_m!r}")
     z[z == 0] = np.nan
     ru, rv = _rays(z.shape, fx, fy, cx, cy)

@@ -30,8 +30,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from course_lib.checks import check_depth, check_float, check_grasps, check_int, check_K, check_plane
 from course_lib.grasp import as_grasps
-from course_lib.segmentation.geometry import _check_depth, _check_K, backproject, surface_normals
+from course_lib.segmentation.geometry import backproject, surface_normals
 from course_lib.segmentation.ransac import fit_plane_ransac
 
 __all__ = ["GraspPose", "grasp_pose_3d"]
@@ -109,8 +110,10 @@ def grasp_pose_3d(grasp, depth, K, plane=None, normals=None, *, pregrasp_m: floa
     """The 3-D gripper pose of a grasp rectangle, from the depth under it (see the module docstring).
 
     grasp: (5,) ``[x, y, w, h, theta]`` in pixels and radians (DESIGN
-    convention; a (1, 5) array is accepted).  depth: (H, W) float metres,
-    0.0 missing.  K: 3x3 intrinsics.  plane: the table ``[a, b, c, d]``
+    convention; a (1, 5) array is accepted; w, h > 0).  depth: (H, W) float
+    metres, 0.0 missing, every value finite and in [0, 10] m
+    (``course_lib.checks.check_depth``: NaN, inf, negative or larger values
+    raise ValueError).  K: 3x3 intrinsics.  plane: the table ``[a, b, c, d]``
     (unit normal, as :func:`fit_plane_ransac` returns it); None fits it to
     the whole depth image with ``fit_plane_ransac`` (seed 0).  normals:
     (H, W, 3) from :func:`surface_normals` of the same depth, if already
@@ -138,21 +141,15 @@ def grasp_pose_3d(grasp, depth, K, plane=None, normals=None, *, pregrasp_m: floa
     >>> np.round(g.pregrasp[:3, 3], 4).tolist()
     [0.0, 0.0, 0.45]
     """
-    g = as_grasps(grasp, "grasp")
+    g = as_grasps(grasp, "grasp")[:, :5]  # (5,) or (1, 5); a score column is ignored
     if g.shape[0] != 1:
         raise ValueError(f"grasp: expected one rectangle [x, y, w, h, theta], got {g.shape[0]}")
-    g = g[0, :5]
-    if g[2] <= 0 or g[3] <= 0:
-        raise ValueError(f"grasp: w and h must be positive, got w={g[2]:g}, h={g[3]:g}")
-    z = _check_depth(depth)
-    fx, fy, cx, cy = _check_K(K)
-    pregrasp_m, table_margin_m = float(pregrasp_m), float(table_margin_m)
-    if not np.isfinite(pregrasp_m):
-        raise ValueError(f"pregrasp_m: expected a finite distance in metres, got {pregrasp_m!r}")
-    if not np.isfinite(table_margin_m) or table_margin_m < 0:
-        raise ValueError(f"table_margin_m: expected a non-negative distance in metres, got {table_margin_m!r}")
-    if isinstance(smooth_px, bool) or not isinstance(smooth_px, (int, np.integer)) or smooth_px < 1:
-        raise ValueError(f"smooth_px: expected a positive integer radius in pixels, got {smooth_px!r}")
+    g = check_grasps(g, "grasp")[0]
+    z = check_depth(depth)
+    fx, fy, cx, cy = check_K(K)
+    pregrasp_m = check_float(pregrasp_m, "pregrasp_m")
+    table_margin_m = check_float(table_margin_m, "table_margin_m", low=0)
+    smooth_px = check_int(smooth_px, "smooth_px", low=1)
     if normals is not None:
         normals = np.asarray(normals, dtype=np.float64)
         if normals.shape != z.shape + (3,):
@@ -164,9 +161,8 @@ def grasp_pose_3d(grasp, depth, K, plane=None, normals=None, *, pregrasp_m: floa
     if exclude_table:
         if plane is None:
             plane, _ = fit_plane_ransac(backproject(z, K), threshold_m=table_margin_m if table_margin_m > 0 else 0.01)
+        check_plane(plane)  # the rule; the unit scaling below is this function's own, as it always was
         plane = np.asarray(plane, dtype=np.float64)
-        if plane.shape != (4,) or not np.all(np.isfinite(plane)) or not np.linalg.norm(plane[:3]) > 0:
-            raise ValueError(f"plane: expected a finite [a, b, c, d] with a non-zero normal, got {plane!r}")
         plane = plane / np.linalg.norm(plane[:3])
         with np.errstate(invalid="ignore"):
             keep &= np.abs(P @ plane[:3] + plane[3]) >= table_margin_m
