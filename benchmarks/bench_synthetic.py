@@ -20,6 +20,7 @@ def _mean_best_ms(fn, seeds, repeat: int) -> float:
 
 def run(quick: bool) -> list[Row]:
     from course_lib.datasets import synthetic as sy
+    from course_lib.datasets.synthetic import arguments, scene
 
     seeds = range(6 if quick else 40)
     repeat = 2 if quick else 3
@@ -38,12 +39,12 @@ def run(quick: bool) -> list[Row]:
                      for s in seq_seeds])
 
     def full_frames(seed):  # the peer: a full render of every frame of the same motion
-        shape, kw = sy._scene_args("davis", None, "light", False, **sy._SCENE_DEFAULTS)
-        scene = sy._make_scene(seed, shape, **kw)
+        shape, kw = arguments.scene_args("davis", None, "light", False, **arguments.SCENE_DEFAULTS)
+        model = scene.make_scene(seed, shape, **kw)
         rng = np.random.default_rng(seed)
         v = np.array([0.03, 0.0, 0.0])
         for k in range(n_frames):
-            sy._sample(scene, scene.C0 + v * k / 1000.0, rng)
+            scene.sample_at(model, model.C0 + v * k / 1000.0, rng)
 
     full_s = np.mean([best_time(lambda s=s: full_frames(s), repeat=repeat) for s in seq_seeds])
     rows.append(Row(f"synthetic render_sequence 1 kHz, {n_frames} frames", n_frames / seq_s, "fps",

@@ -231,7 +231,7 @@ def test_build_resumes_sequences_and_grows_or_shrinks_them(tmp_path):
     assert png0.read_bytes() == b"marked"
     assert (seqs / "seq_0001" / "events.txt").read_bytes() == events1 and (seqs / "seq_0001" / "meta.json").is_file()
     assert (root / "manifest.json").read_bytes() == manifest
-    assert not (tmp_path / ".r.partial").exists()
+    assert not (tmp_path / ".r.partial").exists() and not (root / ".staging").exists()
 
     sy.build(root, 1, seed=1, sequences=3, progress=False)
     assert png0.read_bytes() == b"marked" and len(_manifest(root)["sequences"]) == 3
@@ -251,14 +251,71 @@ def test_build_with_sequences_still_refuses_foreign_directories(tmp_path):
     mine = tmp_path / "mine"
     mine.mkdir()
     (mine / "notes.txt").write_text("keep me")
-    with pytest.raises(ValueError, match="overwrite=True"):
-        sy.build(mine, 1, sequences=1, progress=False)
+    for overwrite in (False, True):
+        with pytest.raises(ValueError, match="not a GraspLab build"):
+            sy.build(mine, 1, sequences=1, overwrite=overwrite, progress=False)
     assert sorted(p.name for p in mine.iterdir()) == ["notes.txt"]
     root = sy.build(tmp_path / "s", 1, seed=0, sequences=1, progress=False)
     with pytest.raises(ValueError, match="overwrite"):
         sy.build(root, 1, seed=2, sequences=1, progress=False)
     sy.build(root, 1, seed=2, sequences=0, overwrite=True, progress=False)  # another seed: old sequences go
     assert list((root / "sequences").iterdir()) == [] and _manifest(root)["sequences"] == []
+
+
+def test_overwrite_removes_only_the_sequence_files_the_build_wrote(tmp_path):
+    """Fewer sequences, or another seed, with overwrite: the old sequences' own files go, the user's stay."""
+    root = sy.build(tmp_path / "s", 1, seed=0, sequences=2, progress=False)
+    seqs = root / "sequences"
+    (seqs / "seq_0001" / "frames" / "my_note.txt").write_text("mine")
+    (seqs / "seq_0000" / "README").write_text("mine too")
+    (seqs / "mine").mkdir()
+    (seqs / "mine" / "events.txt").write_text("0 1 1 1\n")
+    sy.build(root, 1, seed=0, sequences=1, overwrite=True, progress=False)
+    assert sorted(p.relative_to(seqs / "seq_0001").as_posix() for p in (seqs / "seq_0001").rglob("*")) == [
+        "frames", "frames/my_note.txt"]
+    sy.build(root, 1, seed=5, sequences=1, overwrite=True, progress=False)  # another seed: seq_0000 is replaced
+    assert (seqs / "seq_0000" / "README").read_text() == "mine too"
+    assert (seqs / "mine" / "events.txt").read_text() == "0 1 1 1\n"
+    entry = _manifest(root)["sequences"][0]
+    assert entry["seed"] == sy.scene_seed(5, sy.SEQUENCE_SEED_OFFSET)
+    q = sy.render_event_sequence(entry["seed"], entry["light"], n_rgb_frames=entry["n_frames"],
+                                 emulator=entry["emulator"], shadows=entry["shadows"])
+    assert neurograsp.load_events(seqs / "seq_0000" / "events.txt").tobytes() == q["events"].tobytes()
+    assert len(list((seqs / "seq_0000" / "frames").iterdir())) == entry["n_frames"]
+
+
+def test_an_interrupted_sequence_build_resumes_byte_identically(tmp_path, monkeypatch):
+    """Killed while emulating the second sequence: incomplete, then the same call gives the files of an
+    uninterrupted build."""
+    from course_lib.datasets.synthetic import builder
+
+    whole = sy.build(tmp_path / "whole", 1, seed=1, sequences=2, progress=False)
+    real, calls = builder.render_event_sequence, []
+
+    def dies_on_the_second(*args, **kwargs):
+        calls.append(args)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(builder, "render_event_sequence", dies_on_the_second)
+    cut = tmp_path / "cut"
+    with pytest.raises(KeyboardInterrupt):
+        sy.build(cut, 1, seed=1, sequences=2, progress=False)
+    assert _manifest(cut)["status"] == "incomplete" and not (cut / "sequences" / "seq_0001").exists()
+    monkeypatch.setattr(builder, "render_event_sequence", real)
+    sy.build(cut, 1, seed=1, sequences=2, progress=False)
+    files = sorted(p.relative_to(whole) for p in whole.rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(cut) for p in cut.rglob("*") if p.is_file())
+    assert all((whole / f).read_bytes() == (cut / f).read_bytes() for f in files)
+
+
+@pytest.mark.parametrize("sequences", [99999999999, sy.MAX_SEQUENCES + 1])
+def test_build_refuses_absurd_sequence_counts_naming_the_maximum(tmp_path, sequences):
+    """``--sequences 99999999999`` used to hang; it must fail before anything is written."""
+    with pytest.raises(ValueError, match=r"^sequences: .*10000") as err:
+        sy.build(tmp_path / "x", 1, sequences=sequences, progress=False)
+    assert "MAX_SEQUENCES" in str(err.value) and not (tmp_path / "x").exists()
 
 
 @pytest.mark.parametrize("sequences", [-1, 1.5, True, "8"])

@@ -9,8 +9,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from course_lib.datasets import _shapes as S
 from course_lib.datasets import synthetic as sy
+from course_lib.datasets.synthetic import arguments
+from course_lib.datasets.synthetic import render as R_
+from course_lib.datasets.synthetic import scene as scene_model
+from course_lib.datasets.synthetic import shapes as S
 from course_lib.grasp import normalize_angle
 
 H, W = sy.SHAPES["davis"]
@@ -21,8 +24,8 @@ def _scene_and_sample(seed, **opts):
     sample = sy.render_scene(seed, **opts)
     size = opts.pop("size", "davis")
     light, shadows = opts.pop("light", "light"), opts.pop("shadows", False)
-    shape, kw = sy._scene_args(size, None, light, shadows, **{**sy._SCENE_DEFAULTS, **opts})
-    return sy._make_scene(seed, shape, **kw), sample
+    shape, kw = arguments.scene_args(size, None, light, shadows, **{**arguments.SCENE_DEFAULTS, **opts})
+    return scene_model.make_scene(seed, shape, **kw), sample
 
 
 def _backproject(sample):
@@ -162,8 +165,6 @@ def test_object_pixels_lie_on_their_object_and_nothing_is_in_front():
 
 def test_wall_normals_face_the_camera():
     """A ray enters a prism through a wall whose outward normal points back towards the camera."""
-    from course_lib.datasets import _render as R_
-
     scene, _ = _scene_and_sample(14, n_objects=5, camera_height_m=0.4, tilt_deg=(2.0, 4.0))
     view = R_.cast(scene.objects, scene.K, scene.R, scene.C0, scene.rays)
     x, y, _ = view.points()
@@ -481,16 +482,55 @@ def test_build_writes_n_scenes_in_the_cornell_layout(tmp_path):
     assert not (tmp_path / ".set.partial").exists()
 
 
-def test_build_refuses_a_foreign_directory_unless_overwrite(tmp_path):
+def test_build_refuses_a_foreign_directory_even_with_overwrite(tmp_path):
+    """A non-empty folder that is not a GraspLab build is never written into, overwrite or not."""
     mine = tmp_path / "mine"
     mine.mkdir()
     (mine / "notes.txt").write_text("keep me")
-    with pytest.raises(ValueError, match="overwrite=True") as err:
-        sy.build(mine, 2, progress=False)
-    assert str(mine) in str(err.value) and "--overwrite" in str(err.value)
-    assert sorted(p.name for p in mine.iterdir()) == ["notes.txt"]
-    sy.build(mine, 2, overwrite=True, progress=False)
-    assert (mine / "notes.txt").read_text() == "keep me" and _manifest(mine)["n"] == 2
+    for overwrite in (False, True):
+        with pytest.raises(ValueError, match="not a GraspLab build") as err:
+            sy.build(mine, 2, overwrite=overwrite, progress=False)
+        assert str(mine) in str(err.value)
+    assert sorted(p.name for p in mine.iterdir()) == ["notes.txt"] and (mine / "notes.txt").read_text() == "keep me"
+
+
+@pytest.mark.parametrize("doc", [b'{"generator": "someone else", "n": 2}\n', b"not json at all", b"[1, 2]"])
+def test_overwrite_leaves_a_foreign_manifest_byte_identical(tmp_path, doc):
+    """The reported case: ``data --overwrite`` into a folder with the user's own manifest.json replaced it."""
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "manifest.json").write_bytes(doc)
+    with pytest.raises(ValueError, match="out_dir") as err:
+        sy.build(mine, 1, overwrite=True, progress=False)
+    assert str(mine) in str(err.value) and "overwrite" in str(err.value)
+    assert (mine / "manifest.json").read_bytes() == doc and sorted(p.name for p in mine.iterdir()) == ["manifest.json"]
+
+
+def test_overwrite_of_a_grasplab_build_leaves_the_users_files_alone(tmp_path):
+    """Replacing a previous build (another seed, fewer scenes) removes only what that build wrote."""
+    root = sy.build(tmp_path / "s", 3, seed=0, progress=False)
+    (root / "notes.txt").write_text("mine")
+    (root / "00" / "pcd0002my_drawing.png").write_bytes(b"mine too")  # not a file the build writes
+    (root / "99").mkdir()
+    (root / "99" / "pcd9900r.png").write_bytes(b"a stray scene file of the user's")
+    sy.build(root, 1, seed=4, overwrite=True, progress=False)
+    assert (root / "notes.txt").read_text() == "mine"
+    assert (root / "00" / "pcd0002my_drawing.png").read_bytes() == b"mine too"
+    assert (root / "99" / "pcd9900r.png").is_file()
+    left = sorted(p.name for p in (root / "00").iterdir())
+    assert [n for n in left if n.startswith(("pcd0001", "pcd0002"))] == ["pcd0002my_drawing.png"]
+    assert _manifest(root)["seed"] == 4 and _manifest(root)["status"] == "complete"
+
+
+def test_a_malformed_grasplab_manifest_is_refused_and_nothing_is_deleted(tmp_path):
+    root = sy.build(tmp_path / "s", 1, seed=0, progress=False)
+    doc = _manifest(root)
+    doc["sequences"] = [{"index": 0, "path": "../../elsewhere", "n_frames": 1}]
+    (root / "manifest.json").write_text(json.dumps(doc))
+    before = sorted(str(p) for p in tmp_path.rglob("*"))
+    with pytest.raises(ValueError, match="manifest.json"):
+        sy.build(root, 1, seed=3, overwrite=True, progress=False)
+    assert sorted(str(p) for p in tmp_path.rglob("*")) == before
 
 
 def test_build_refuses_another_seed_or_size(tmp_path):
@@ -521,11 +561,56 @@ def test_build_resumes_and_redoes_half_written_scenes(tmp_path):
     assert (folder / "pcd0000r.png").read_bytes() == rgb0
 
 
-@pytest.mark.parametrize("size", ["huge", 0, -3, 2.5, True])
+@pytest.mark.parametrize("size", ["huge", 0, -3, 2.5, True, None, "32"])
 def test_build_rejects_bad_sizes(tmp_path, size):
     with pytest.raises(ValueError, match="size"):
         sy.build(tmp_path / "x", size, progress=False)
     assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize("size", [99999999999999999999, sy.MAX_SCENES + 1, np.int64(2**62)])
+def test_build_refuses_absurd_sizes_at_once_naming_the_maximum(tmp_path, size):
+    """``--size 99999999999999999999`` used to hang; it must fail before anything is written."""
+    with pytest.raises(ValueError, match=r"^size: .*100000") as err:
+        sy.build(tmp_path / "x", size, progress=False)
+    assert "MAX_SCENES" in str(err.value)
+    assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize("seed", [-1, 1.5, "0", None, True])
+def test_build_rejects_bad_seeds(tmp_path, seed):
+    with pytest.raises(ValueError, match="^seed"):
+        sy.build(tmp_path / "x", 1, seed=seed, progress=False)
+    assert not (tmp_path / "x").exists()
+
+
+def test_an_interrupted_build_is_marked_incomplete_and_resumes_byte_identically(tmp_path, monkeypatch):
+    """Kill the build after two scenes: the manifest says incomplete; the same call finishes it, and every
+    file equals an uninterrupted build's."""
+    from course_lib.datasets.synthetic import builder, manifest
+
+    whole = sy.build(tmp_path / "whole", 4, seed=2, progress=False)
+    real, calls = builder.render_scene, []
+
+    def dies_on_the_third(*args, **kwargs):
+        calls.append(args)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(builder, "render_scene", dies_on_the_third)
+    with pytest.raises(KeyboardInterrupt):
+        sy.build(tmp_path / "cut", 4, seed=2, progress=False)
+    cut = tmp_path / "cut"
+    doc = _manifest(cut)
+    assert doc["status"] == "incomplete" and not manifest.is_complete(doc)
+    assert not (cut / "00" / "pcd0002meta.json").exists() and not (cut / builder.STAGING).exists()
+    monkeypatch.setattr(builder, "render_scene", real)
+    sy.build(cut, 4, seed=2, progress=False)
+    assert manifest.is_complete(_manifest(cut))
+    files = sorted(p.relative_to(whole) for p in whole.rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(cut) for p in cut.rglob("*") if p.is_file())
+    assert all((whole / f).read_bytes() == (cut / f).read_bytes() for f in files)
 
 
 def test_named_sizes():

@@ -1,0 +1,542 @@
+"""Camera, ray cast, textures, shading and sensor models (part of ``datasets.synthetic``).
+
+Frames
+------
+*Table frame* (metres): the table is the plane z = 0, z up, x and y on the
+table.  *Camera frame*: X right, Y down, Z forward (the optical axis), as in
+OpenCV; ``X_cam = R @ (X_table - C)`` with C the camera centre.  Looking
+straight down, R = diag(1, -1, -1): table x runs to the right of the image and
+table y up it.
+
+Method
+------
+Every object is a vertical prism (footprint extruded from z = 0 to its
+height), so a pixel's ray, followed down from the camera, is a straight
+segment *in the table plane* parametrised by lambda in [0, 1] (0 at the camera,
+1 where the ray meets the table) with height ``H * (1 - lambda)``.  The ray
+enters object k's prism at the first lambda >= 1 - h_k / H at which that 2-D
+segment is inside the footprint: at exactly 1 - h_k / H it hits the top face,
+later it hits a side wall.  ``shapes.first_entry`` answers this analytically
+for all pixels of the object's bounding box at once; the nearest hit over all
+objects wins (a z-buffer on lambda), so occlusion and "the taller surface wins
+where footprints overlap" come out exactly.  Camera depth is ``lambda * Z_table``
+because depth is linear along the ray.  Cast shadows use the same test along
+the ray towards the light.  Textures are looked up (bilinear, ``cv2.remap``)
+at each pixel's table or object coordinates, so they are made once per scene.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from course_lib.datasets.synthetic import shapes
+
+__all__ = [
+    "tilt_rotation",
+    "intrinsics",
+    "project",
+    "Rays",
+    "pixel_rays",
+    "Placed",
+    "View",
+    "cast",
+    "Texture",
+    "smooth_noise",
+    "table_texture",
+    "object_texture",
+    "Lighting",
+    "shade",
+    "lens_blur",
+    "vignette",
+    "standard_normal",
+    "expose",
+    "sense_depth",
+    "PATTERNS",
+    "TABLE_PATTERNS",
+]
+
+PATTERNS = ("plain", "cardboard", "cover", "cap", "rim", "spiral", "lid", "brushed")
+TABLE_PATTERNS = ("wood", "speckle", "mat", "plain")
+WALL_DARKENING = 0.92  # a wall with no colour of its own: the top's texture, a little darker
+SPECULAR, SHININESS = 0.5, 40  # Blinn-Phong highlight of shiny objects
+# depth sensor (a structured-light camera like the Kinect the Cornell set used)
+DEPTH_SIGMA_M = (0.0008, 0.0025)  # sigma = a + b * Z**2, metres: 1.2 mm at 0.4 m, 2.4 mm at 0.8 m
+DEPTH_FB_PX_M = 43.5  # focal length (px) times baseline (m) of the disparity quantiser
+DEPTH_DISPARITY_STEP_PX = 1 / 8
+DEPTH_UNIT_M = 2.0**-12  # readings are whole multiples of this (a 16-bit format, ~0.24 mm); it also compresses well
+DEPTH_EDGE_JUMP_M = 0.01  # a 3x3 neighbourhood spanning more than this is a depth edge
+DEPTH_EDGE_DROP = 0.5  # fraction of edge pixels with no reading
+DEPTH_RANDOM_DROP = 0.001
+ELECTRONS_PER_DN = 20.0  # shot noise: variance = DN / ELECTRONS_PER_DN
+LENS_BLUR_SIGMA_PX = 0.6  # the optics' blur; it also anti-aliases the one-ray-per-pixel render
+
+
+# --------------------------------------------------------------------------
+# camera
+
+
+def tilt_rotation(tilt_deg: float, axis_deg: float) -> np.ndarray:
+    """World-to-camera rotation of a camera looking down, tilted by ``tilt_deg``.
+
+    The tilt turns the camera about the axis at ``axis_deg`` in its own image
+    plane.  Returns a 3x3 float64 rotation.
+
+    >>> tilt_rotation(0.0, 0.0)
+    array([[ 1.,  0.,  0.],
+           [ 0., -1.,  0.],
+           [ 0.,  0., -1.]])
+    """
+    down = np.diag([1.0, -1.0, -1.0])
+    t, a = np.radians(tilt_deg), np.radians(axis_deg)
+    k = np.array([np.cos(a), np.sin(a), 0.0])
+    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    rot = np.eye(3) + np.sin(t) * kx + (1 - np.cos(t)) * kx @ kx  # Rodrigues
+    return rot @ down
+
+
+def intrinsics(shape: tuple[int, int], f_px: float) -> np.ndarray:
+    """3x3 float64 K with fx = fy = f_px and the principal point at the image centre.
+
+    Pixel centres are at integer coordinates, so the centre is ((W-1)/2, (H-1)/2).
+    """
+    h, w = shape
+    return np.array([[f_px, 0.0, (w - 1) / 2], [0.0, f_px, (h - 1) / 2], [0.0, 0.0, 1.0]])
+
+
+def project(K: np.ndarray, R: np.ndarray, C: np.ndarray, points) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels (N, 2) and camera depths (N,) of table-frame points (N, 3)."""
+    pc = (np.asarray(points, float) - C) @ R.T
+    z = pc[:, 2]
+    uv = np.stack([K[0, 0] * pc[:, 0] / z + K[0, 2], K[1, 1] * pc[:, 1] / z + K[1, 2]], axis=1)
+    return uv, z
+
+
+@dataclass
+class Rays:
+    """Per-pixel rays of a camera at height ``height`` with rotation R.
+
+    z_table: (H, W) camera depth where each ray meets the table; off: (H, W, 2)
+    table-plane offset from the camera's foot to that point.  They do not
+    change while the camera translates parallel to the table.
+    """
+
+    z_table: np.ndarray
+    off: np.ndarray
+    height: float
+
+    @property
+    def off32(self) -> tuple[np.ndarray, np.ndarray]:
+        """The two components of ``off`` as float32 (cached), for texture look-ups."""
+        if getattr(self, "_off32", None) is None:
+            self._off32 = (self.off[..., 0].astype(np.float32), self.off[..., 1].astype(np.float32))
+        return self._off32
+
+
+def pixel_rays(K: np.ndarray, R: np.ndarray, height: float, shape: tuple[int, int]) -> Rays:
+    """The rays of every pixel of an (H, W) camera with intrinsics K, rotation R, at ``height`` m."""
+    h, w = shape
+    a = (np.arange(w, dtype=float) - K[0, 2]) / K[0, 0]  # camera-frame ray (a, b, 1) per pixel
+    b = (np.arange(h, dtype=float) - K[1, 2]) / K[1, 1]
+    # the ray in the table frame, R.T @ (a, b, 1), one component at a time
+    rw = [R[0, i] * a[None, :] + R[1, i] * b[:, None] + R[2, i] for i in range(3)]
+    if np.any(rw[2] >= 0):
+        raise ValueError("tilt_deg: the camera is tilted so far that some rays miss the table")
+    z_table = -height / rw[2]
+    return Rays(z_table, np.stack([rw[0] * z_table, rw[1] * z_table], axis=-1), float(height))
+
+
+# --------------------------------------------------------------------------
+# ray cast
+
+
+@dataclass
+class Placed:
+    """An object on the table: id, height, footprint in the table frame, pose, texture."""
+
+    id: int
+    spec: shapes.ObjectSpec
+    prims: list
+    pose: tuple[float, float, float]
+    texture: "Texture | None" = None
+
+
+def _pixel_box(K, R, C, shape, points) -> tuple[int, int, int, int] | None:
+    """Clipped pixel bounds (y0, y1, x0, x1) around the projections of table-frame points."""
+    uv, z = project(K, R, C, points)
+    if np.any(z <= 0):
+        return 0, shape[0], 0, shape[1]
+    x0, y0 = np.floor(uv.min(axis=0)).astype(int) - 1
+    x1, y1 = np.ceil(uv.max(axis=0)).astype(int) + 2
+    x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, shape[1]), min(y1, shape[0])
+    if x0 >= x1 or y0 >= y1:
+        return None
+    return y0, y1, x0, x1
+
+
+def _box_corners(prims, z_top, shift=(0.0, 0.0)) -> np.ndarray:
+    x0, y0, x1, y1 = shapes.prims_bounds(prims)
+    xy = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
+    top = np.c_[xy, np.full(4, z_top)]
+    bottom = np.c_[xy + np.asarray(shift), np.zeros(4)]
+    return np.concatenate([top, bottom])
+
+
+@dataclass
+class View:
+    """What each pixel sees: owner id (0 table), ray parameter, wall flag and wall normal."""
+
+    owner: np.ndarray  # (H, W) uint16
+    lam: np.ndarray  # (H, W) float64, 1.0 on the table
+    wall: np.ndarray  # (H, W) bool
+    nx: np.ndarray  # (H, W) float64
+    ny: np.ndarray
+    C: np.ndarray  # (3,) camera centre
+    rays: Rays
+    boxes: dict  # object id -> pixel bounds (y0, y1, x0, x1) its ray cast covered
+
+    @property
+    def depth(self) -> np.ndarray:
+        """(H, W) float32 noise-free camera depth, metres."""
+        return (self.lam * self.rays.z_table).astype(np.float32)
+
+    def points(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Table-frame (x, y, z) float32 of the surface each pixel sees (cached)."""
+        if getattr(self, "_points", None) is None:
+            lam = self.lam.astype(np.float32)
+            ox, oy = self.rays.off32
+            self._points = (np.float32(self.C[0]) + lam * ox, np.float32(self.C[1]) + lam * oy,
+                            np.float32(self.rays.height) * (1.0 - lam))
+        return self._points
+
+
+def cast(objects: list[Placed], K, R, C, rays: Rays) -> View:
+    """Ray-cast the prisms (see the module docstring) from camera centre C."""
+    shape = rays.z_table.shape
+    owner = np.zeros(shape, np.uint16)
+    lam = np.ones(shape)
+    wall = np.zeros(shape, bool)
+    nx, ny = np.zeros(shape), np.zeros(shape)
+    boxes = {}
+    for ob in objects:
+        h = ob.spec.height_m
+        box = _pixel_box(K, R, C, shape, _box_corners(ob.prims, h))
+        if box is None:
+            continue
+        boxes[ob.id] = box
+        y0, y1, x0, x1 = box
+        d = rays.off[y0:y1, x0:x1]
+        s, top, enx, eny = shapes.first_entry(ob.prims, C[0], C[1], d[..., 0], d[..., 1], 1.0 - h / rays.height, 1.0)
+        win = s < lam[y0:y1, x0:x1]
+        lam[y0:y1, x0:x1][win] = s[win]
+        owner[y0:y1, x0:x1][win] = ob.id
+        wall[y0:y1, x0:x1][win] = ~top[win]
+        nx[y0:y1, x0:x1][win] = enx[win]
+        ny[y0:y1, x0:x1][win] = eny[win]
+    return View(owner, lam, wall, nx, ny, np.asarray(C, float), rays, boxes)
+
+
+# --------------------------------------------------------------------------
+# textures
+
+
+@dataclass
+class Texture:
+    """A texture in a planar frame: texel (i, j) is at (x0 + j * texel, y0 + i * texel) metres."""
+
+    rgb: np.ndarray  # (th, tw, 3) float32 albedo
+    lum: np.ndarray  # (th, tw) float32 luminance of rgb
+    x0: float
+    y0: float
+    texel: float
+
+    def lookup(self, x, y, which: str = "rgb") -> np.ndarray:
+        """Bilinear samples at frame coordinates x, y (arrays of one shape)."""
+        mx = ((x - self.x0) / self.texel).astype(np.float32)
+        my = ((y - self.y0) / self.texel).astype(np.float32)
+        src = self.rgb if which == "rgb" else self.lum
+        return cv2.remap(src, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+
+LUMA = np.array([0.2126, 0.7152, 0.0722], np.float32)
+
+
+def _texture(rgb: np.ndarray, x0, y0, texel) -> Texture:
+    rgb = np.clip(rgb.astype(np.float32, copy=False), 0.0, 1.0)
+    return Texture(rgb, rgb @ LUMA, float(x0), float(y0), float(texel))
+
+
+def smooth_noise(shape: tuple[int, int], cells: tuple[int, int], rng: np.random.Generator) -> np.ndarray:
+    """(h, w) float32 smooth noise in about [0, 1]: a (cells) grid of uniforms, upsampled bicubically."""
+    grid = rng.random((max(cells[0], 2), max(cells[1], 2)), dtype=np.float32)
+    if shape[0] > 16 * grid.shape[0] and shape[1] > 16 * grid.shape[1]:  # a large zoom: bicubic to 8x, then linear
+        grid = cv2.resize(grid, (8 * grid.shape[1], 8 * grid.shape[0]), interpolation=cv2.INTER_CUBIC)
+        return cv2.resize(grid, (shape[1], shape[0]), interpolation=cv2.INTER_LINEAR)
+    return cv2.resize(grid, (shape[1], shape[0]), interpolation=cv2.INTER_CUBIC)
+
+
+def _grid(x0, y0, x1, y1, texel):
+    nx = int(np.ceil((x1 - x0) / texel)) + 1
+    ny = int(np.ceil((y1 - y0) / texel)) + 1
+    xs = (x0 + texel * np.arange(nx)).astype(np.float32)
+    ys = (y0 + texel * np.arange(ny)).astype(np.float32)
+    return xs, ys
+
+
+def table_texture(bounds, texel: float, rng: np.random.Generator) -> tuple[Texture, str]:
+    """A procedural table top covering ``bounds`` (xmin, ymin, xmax, ymax) metres.
+
+    Returns the texture and the pattern's name (one of ``TABLE_PATTERNS``).
+    """
+    x0, y0, x1, y1 = bounds
+    xs, ys = _grid(x0, y0, x1, y1, texel)
+    shape = (len(ys), len(xs))
+    pattern = str(rng.choice(TABLE_PATTERNS, p=[0.3, 0.25, 0.2, 0.25]))
+    fine = smooth_noise(shape, (max(shape[0] // 6, 2), max(shape[1] // 6, 2)), rng)
+    coarse = smooth_noise(shape, (5, 6), rng)
+    if pattern == "wood":
+        base = shapes.hsv(rng.uniform(0.05, 0.1), rng.uniform(0.3, 0.6), rng.uniform(0.45, 0.8))
+        phi = float(rng.uniform(0, np.pi))
+        period = float(rng.uniform(0.004, 0.012))
+        q = (np.float32(-np.sin(phi)) * xs[None, :] + np.float32(np.cos(phi)) * ys[:, None]) + 0.01 * coarse
+        grain = 0.5 + 0.5 * np.sin(np.float32(2 * np.pi / period) * q)
+        lum = 0.82 + 0.12 * grain + 0.1 * (fine - 0.5) + 0.1 * (coarse - 0.5)
+    elif pattern == "mat":
+        base = shapes.hsv(rng.choice([0.33, 0.55, 0.0]) + rng.uniform(-0.03, 0.03), rng.uniform(0.0, 0.5),
+                          rng.uniform(0.25, 0.6))
+        period = float(rng.choice([0.01, 0.02]))
+        # distance to the nearest grid line, metres: period / 2 - (distance from the cell's centre)
+        gx = np.abs(((xs - rng.uniform(0, period)) / period) % 1.0 - 0.5) * period
+        gy = np.abs(((ys - rng.uniform(0, period)) / period) % 1.0 - 0.5) * period
+        dist = period / 2 - np.maximum(gx[None, :], gy[:, None])
+        lines = np.clip(1.0 - dist / max(texel, 0.0008), 0.0, 1.0)  # anti-aliased, about 1 mm wide
+        lum = 1.0 + 0.6 * lines + 0.06 * (fine - 0.5)
+    elif pattern == "speckle":
+        base = shapes.hsv(rng.random(), rng.uniform(0.0, 0.35), rng.uniform(0.4, 0.85))
+        lum = 0.9 + 0.35 * (fine - 0.5) + 0.15 * (coarse - 0.5)
+    else:  # plain, like the white table of the Cornell set
+        base = shapes.hsv(rng.random(), rng.uniform(0.0, 0.1), rng.uniform(0.75, 0.95))
+        lum = 1.0 + 0.04 * (fine - 0.5) + 0.08 * (coarse - 0.5)
+    base = np.clip(base, 0.0, 1.0).astype(np.float32)
+    lum = np.clip(lum, 0.0, 1.0 / max(float(base.max()), 1e-3)).astype(np.float32)
+    rgb = cv2.merge([lum * base[0], lum * base[1], lum * base[2]])  # faster than lum[..., None] * base
+    return Texture(rgb, lum * np.float32(base @ LUMA), float(x0), float(y0), float(texel)), pattern
+
+
+def object_texture(spec: shapes.ObjectSpec, texel: float, rng: np.random.Generator) -> Texture:
+    """The object's top texture in its own frame, from its parts' colours and ``spec.pattern``."""
+    x0, y0, x1, y1 = shapes.prims_bounds(spec.prims)
+    x0, y0, x1, y1 = x0 - 2 * texel, y0 - 2 * texel, x1 + 2 * texel, y1 + 2 * texel
+    xs, ys = _grid(x0, y0, x1, y1, texel)
+    X, Y = xs[None, :], ys[:, None]
+    shape = (len(ys), len(xs))
+    colors = np.asarray(spec.colors, np.float32)
+    part = np.maximum(shapes.part_index(spec.prims, X, Y), 0)
+    rgb = colors[np.minimum(part, len(colors) - 1)]
+    alt = colors[1] if len(colors) > 1 else colors[0] * 0.6
+    noise = smooth_noise(shape, (max(shape[0] // 4, 2), max(shape[1] // 4, 2)), rng)
+    amp = 0.06
+    p = spec.pattern
+    r = np.hypot(X, Y)
+    if p == "cardboard":
+        amp = 0.14
+        if rng.random() < 0.5:  # a strip of parcel tape along the box
+            w = rng.uniform(0.015, 0.03)
+            rgb = np.where((np.abs(Y) < w / 2)[..., None], np.minimum(rgb * 1.25, 1.0), rgb)
+    elif p == "cover":
+        u = rng.uniform(-0.2, 0.2) * (x1 - x0)
+        band = np.abs(X - u) < rng.uniform(0.08, 0.15) * (x1 - x0)
+        rgb = np.where(band[..., None], alt, rgb)
+    elif p == "cap":
+        cap = X > x1 - rng.uniform(0.25, 0.35) * (x1 - x0)
+        rgb = np.where(cap[..., None], alt, rgb)
+    elif p == "rim":
+        radius = max(x1, y1) - 2 * texel
+        ring = (r > 0.78 * radius) & (r < 0.86 * radius)
+        rgb = np.where(ring[..., None], alt, rgb)
+    elif p == "spiral":
+        rgb = rgb * (1.0 + 0.08 * np.sin(2 * np.pi * r / rng.uniform(0.0015, 0.003)))[..., None]
+    elif p == "lid":
+        radius = max(x1, y1) - 2 * texel
+        rgb = np.where((r > 0.88 * radius)[..., None], rgb * 0.7, rgb)
+        rgb = np.where((np.hypot(X - 0.45 * radius, Y) < 0.12 * radius)[..., None], rgb * 0.55, rgb)  # the tab
+    elif p == "brushed":
+        amp = 0.22
+        noise = smooth_noise(shape, (3, max(shape[1] // 2, 2)), rng)
+    elif p != "plain":
+        raise ValueError(f"pattern: unknown object pattern {p!r}; choose from {PATTERNS}")
+    rgb = rgb * (1.0 + amp * (noise - 0.5))[..., None]
+    return _texture(rgb, x0, y0, texel)
+
+
+# --------------------------------------------------------------------------
+# shading
+
+
+@dataclass
+class Lighting:
+    """A directional light plus ambient.  direction: unit (3,) towards the light, table frame."""
+
+    direction: np.ndarray
+    ambient: float
+    shadows: bool
+
+
+def _shadow(objects: list[Placed], view: View, K, R, light: np.ndarray) -> np.ndarray:
+    """(H, W) float32: 1 where the light is blocked, softened by a 3x3 blur."""
+    x, y, z = view.points()
+    shape = x.shape
+    out = np.zeros(shape, np.float32)
+    lx, ly, lz = light
+    for ob in objects:
+        h = ob.spec.height_m
+        reach = (-lx * h / lz, -ly * h / lz)
+        corners = np.concatenate([_box_corners(ob.prims, h), _box_corners(ob.prims, 0.0, reach)])
+        box = _pixel_box(K, R, view.C, shape, corners)
+        if box is None:
+            continue
+        y0, y1, x0, x1 = box
+        zb = z[y0:y1, x0:x1]
+        s_max = (h - zb) / lz
+        hit = shapes.any_hit(ob.prims, x[y0:y1, x0:x1], y[y0:y1, x0:x1], lx, ly, 1e-6, s_max)
+        out[y0:y1, x0:x1] = np.maximum(out[y0:y1, x0:x1], hit & (s_max > 1e-6))
+    return cv2.blur(out, (3, 3))
+
+
+def shade(objects: list[Placed], view: View, K, R, table: Texture, lighting: Lighting, which: str = "rgb",
+          exposure=1.0) -> np.ndarray:
+    """Radiance times ``exposure``: (H, W, 3) float32 for which='rgb', (H, W) for 'lum'.
+
+    Lambertian: albedo * (ambient + (1 - ambient) * max(n . L, 0) * lit), plus
+    a Blinn-Phong highlight on shiny objects; ``lit`` is 0 in cast shadow
+    when ``lighting.shadows``.  The radiance is in [0, ~1.3]; ``exposure``
+    (a scalar or an (H, W) map, e.g. gain times vignetting) scales it.
+    """
+    L = lighting.direction
+    x, y, z = view.points()
+    lit = np.full(x.shape, max(L[2], 0.0), np.float32)  # tops and the table face up
+    lit[view.wall] = np.maximum(view.nx[view.wall] * L[0] + view.ny[view.wall] * L[1], 0.0)
+    if lighting.shadows:
+        lit *= 1.0 - _shadow(objects, view, K, R, L)
+    light_term = lighting.ambient + (1.0 - lighting.ambient) * lit
+    albedo = table.lookup(x, y, which)
+    spec = np.zeros(x.shape, np.float32)
+    any_spec = False
+    for ob in objects:
+        if ob.id not in view.boxes:
+            continue
+        y0, y1, x0, x1 = view.boxes[ob.id]
+        sel = view.owner[y0:y1, x0:x1] == ob.id
+        if not sel.any():
+            continue
+        bx, by, bz = x[y0:y1, x0:x1], y[y0:y1, x0:x1], z[y0:y1, x0:x1]
+        px, py, yaw = ob.pose
+        c, s = np.cos(yaw), np.sin(yaw)
+        tex = ob.texture.lookup(c * (bx - px) + s * (by - py), -s * (bx - px) + c * (by - py), which)[sel]
+        walls = view.wall[y0:y1, x0:x1][sel]
+        if ob.spec.wall_color is None:
+            tex[walls] *= WALL_DARKENING
+        else:
+            wc = np.asarray(ob.spec.wall_color, np.float32)
+            tex[walls] = wc if which == "rgb" else wc @ LUMA
+        albedo[y0:y1, x0:x1][sel] = tex
+        if ob.spec.shiny:
+            # Blinn-Phong: (n . half)^p with the half vector of the light and the view direction
+            vx, vy, vz = view.C[0] - bx[sel], view.C[1] - by[sel], view.C[2] - bz[sel]
+            vn = np.sqrt(vx * vx + vy * vy + vz * vz)
+            hx, hy, hz = L[0] + vx / vn, L[1] + vy / vn, L[2] + vz / vn
+            hn = np.sqrt(hx * hx + hy * hy + hz * hz)
+            nx, ny = view.nx[y0:y1, x0:x1][sel], view.ny[y0:y1, x0:x1][sel]
+            ndh = np.where(walls, (nx * hx + ny * hy) / hn, hz / hn)
+            spec[y0:y1, x0:x1][sel] = SPECULAR * np.maximum(ndh, 0.0) ** SHININESS * (lit[y0:y1, x0:x1][sel] > 0)
+            any_spec = True
+    light_term *= exposure
+    if which == "lum":
+        out = albedo * light_term
+        return out + spec * exposure if any_spec else out
+    out = albedo * cv2.merge([light_term, light_term, light_term])  # faster than broadcasting [..., None]
+    if any_spec:
+        spec *= exposure
+        out += cv2.merge([spec, spec, spec])
+    return out
+
+
+# --------------------------------------------------------------------------
+# sensors
+
+
+def lens_blur(img: np.ndarray) -> np.ndarray:
+    """A Gaussian blur of LENS_BLUR_SIGMA_PX (3 x 3 kernel) over an (H, W) or (H, W, 3) float32 image."""
+    return cv2.GaussianBlur(img, (3, 3), LENS_BLUR_SIGMA_PX, borderType=cv2.BORDER_REPLICATE)
+
+
+def vignette(shape: tuple[int, int], strength: float) -> np.ndarray:
+    """(H, W) float32 gain falling off as 1 - strength * r**2 (r = 1 at the corners)."""
+    h, w = shape
+    yy = (np.arange(h, dtype=np.float32) - (h - 1) / 2) / ((h - 1) / 2 or 1)
+    xx = (np.arange(w, dtype=np.float32) - (w - 1) / 2) / ((w - 1) / 2 or 1)
+    return 1.0 - strength * (xx[None, :] ** 2 + yy[:, None] ** 2) / 2
+
+
+_NORMAL_TABLE: np.ndarray | None = None
+
+
+def standard_normal(rng: np.random.Generator, shape) -> np.ndarray:
+    """float32 standard normal samples, fast: random 16-bit indices into a table of quantiles.
+
+    The table holds the normal's quantiles at (k + 0.5) / 65536, so the
+    samples are normal up to a 1/65536 step in probability (tails cut at
+    4.3 sigma) -- plenty for sensor noise, and about three times faster than
+    ``rng.standard_normal``.
+    """
+    global _NORMAL_TABLE
+    if _NORMAL_TABLE is None:
+        from scipy.special import ndtri
+
+        _NORMAL_TABLE = ndtri((np.arange(65536) + 0.5) / 65536).astype(np.float32)
+    n = int(np.prod(shape))
+    idx = np.frombuffer(rng.bytes(2 * n), dtype="<u2")
+    return np.take(_NORMAL_TABLE, idx).reshape(shape)
+
+
+def expose(dn: np.ndarray, read_noise_dn: float, rng: np.random.Generator) -> np.ndarray:
+    """8-bit image from a noise-free linear signal ``dn`` (digital numbers, 0..255).
+
+    Adds shot noise (variance dn / ELECTRONS_PER_DN) and Gaussian read noise,
+    then rounds and clips to uint8.
+    """
+    dn = dn.astype(np.float32, copy=False)
+    var = np.maximum(dn, 0.0)
+    var *= np.float32(1.0 / ELECTRONS_PER_DN)
+    var += np.float32(read_noise_dn**2)
+    noisy = standard_normal(rng, dn.shape)
+    noisy *= np.sqrt(var, out=var)
+    noisy += dn
+    np.clip(noisy, 0, 255, out=noisy)
+    return np.rint(noisy, out=noisy).astype(np.uint8)
+
+
+def sense_depth(depth_true: np.ndarray, dropout: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """A depth camera's reading of ``depth_true`` ((H, W) float32 metres).
+
+    Gaussian noise with sigma = a + b Z**2 (``DEPTH_SIGMA_M``), quantised in
+    disparity (steps of 1/8 px for f * baseline = ``DEPTH_FB_PX_M``, about 1 mm
+    at 0.6 m) and reported in units of ``DEPTH_UNIT_M``; 0.0 (missing) where
+    ``dropout`` (H, W) bool is set, at about half the pixels of each depth
+    edge, and at a few random pixels.
+    """
+    z = depth_true.astype(np.float32)
+    sigma = DEPTH_SIGMA_M[0] + DEPTH_SIGMA_M[1] * z * z
+    noisy = z + sigma * standard_normal(rng, z.shape)
+    disparity = DEPTH_FB_PX_M / np.maximum(noisy, 0.05)
+    step = DEPTH_DISPARITY_STEP_PX
+    out = DEPTH_FB_PX_M / (np.rint(disparity / step) * step)
+    out = (np.rint(out / DEPTH_UNIT_M) * DEPTH_UNIT_M).astype(np.float32)
+    kernel = np.ones((3, 3), np.uint8)
+    jump = (cv2.dilate(z, kernel) - cv2.erode(z, kernel)) > DEPTH_EDGE_JUMP_M
+    u = rng.random(z.shape, dtype=np.float32)
+    missing = dropout | (jump & (u < DEPTH_EDGE_DROP)) | (u > 1.0 - DEPTH_RANDOM_DROP)
+    out[missing] = 0.0
+    return out
