@@ -418,3 +418,13 @@ def test_upsample_static_and_brightness_change_are_log_blended():
         upsample(f[0], np.array([0]))
     with pytest.raises(ValueError, match="max_px_per_step"):
         upsample(f, np.array([0, 1, 2]), max_px_per_step=0)
+
+
+def test_the_package_exports_designs_names():
+    """course_lib.dvs keeps DESIGN's names after the split into emulator and upsample modules."""
+    from course_lib import dvs
+
+    for name in ("DVSEmulator", "PRESETS", "from_preset", "lin_log", "upsample"):
+        assert name in dvs.__all__ and hasattr(dvs, name)
+    emu = dvs.from_preset("noisy", seed=4)
+    assert isinstance(emu, DVSEmulator) and emu.params == DVSEmulator(**{**PRESETS["noisy"], "seed": 4}).params
