@@ -21,22 +21,25 @@ with the shoelace formula.  :func:`polygon_iou` is the same method written
 plainly, one pair of corner lists at a time, to read; the tests hold
 :func:`iou` to it.
 
-Rectangle sizes are bounded: w and h at most ``MAX_SIDE_PX`` (1e6 px, far
-beyond any camera image; an area of 1e200 px squared overflows float64, so
-larger sizes are a unit or parsing mistake and raise ValueError).
+Rectangles are bounded as :func:`course_lib.checks.check_grasps` bounds
+them: |x|, |y|, w and h at most ``checks.MAX_PIXELS`` (1e6 px, far beyond
+any camera image; the area of a 1e200 px rectangle overflows float64, so
+larger values are a unit or parsing mistake and raise ValueError).  Unlike
+``check_grasps``, the metric takes w = 0 or h = 0: such a rectangle has no
+area and meets nothing (IoU 0).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from course_lib.checks import MAX_PIXELS, check_choice, check_float, check_int
 from course_lib.grasp import as_grasps, to_corners
 
 __all__ = [
     "intersection_area",
     "iou",
     "polygon_iou",
-    "MAX_SIDE_PX",
     "angle_diff",
     "grasp_correct",
     "evaluate",
@@ -51,10 +54,6 @@ DEFAULT_THRESHOLDS = {"jaccard": 0.25, "gt_overlap": 0.30}
 CURVE_IOU_THRESHOLDS = np.round(np.arange(0.20, 0.35 + 1e-9, 0.05), 2)
 CURVE_ANGLE_THRESHOLDS_DEG = np.array([10.0, 15.0, 20.0, 25.0, 30.0])
 
-# the largest rectangle side (w or h) in pixels: far beyond any image, and its area (1e12) is
-# far from float64's overflow (w * h of 1e200 px rectangles is inf, and their IoU would be NaN)
-MAX_SIDE_PX = 1e6
-
 # pairs clipped per numpy pass: bounds memory (about 60 floats per pair) and
 # keeps the working set near the CPU caches
 _CHUNK_PAIRS = 16384
@@ -64,14 +63,15 @@ _CHUNK_PAIRS = 16384
 
 
 def _rectangles(g, name: str) -> np.ndarray:
-    """Validated (N, 5) float64 grasps with 0 <= w, h <= MAX_SIDE_PX."""
+    """Validated (N, 5) float64 grasps: finite, 0 <= w, h and |x|, |y|, w, h <= MAX_PIXELS."""
     g = as_grasps(g, name)[:, :5]
     if g.size and np.any(g[:, 2:4] < 0):
         raise ValueError(f"{name}: widths and heights (columns 2 and 3) must be >= 0")
-    if g.size and np.any(g[:, 2:4] > MAX_SIDE_PX):
-        big = float(g[:, 2:4].max())
-        raise ValueError(f"{name}: widths and heights (columns 2 and 3) must be at most MAX_SIDE_PX = "
-                         f"{MAX_SIDE_PX:g} px, got {big:g}; are the units pixels?")
+    big = np.abs(g[:, :4]) > MAX_PIXELS
+    if big.any():
+        i = int(np.flatnonzero(big.any(axis=1))[0])
+        raise ValueError(f"{name}: row {i} has a coordinate or side beyond MAX_PIXELS = {MAX_PIXELS:g} px: "
+                         f"{g[i].tolist()}; are the units pixels?")
     return g
 
 
@@ -322,31 +322,16 @@ def angle_diff(a, b) -> np.ndarray:
 # --------------------------------------------------------------------------- the rectangle metric
 
 
-def _real(value) -> float:
-    """float(value) for a real number (bools included, as before); NaN for anything else."""
-    if isinstance(value, (str, bytes)) or np.iscomplexobj(value):
-        return float("nan")
-    try:
-        return float(value)
-    except (TypeError, ValueError):
-        return float("nan")
-
-
 def _check_criterion(criterion: str, iou_thr):
-    if not isinstance(criterion, str) or criterion not in CRITERIA:
-        raise ValueError(f"criterion: expected one of {CRITERIA}, got {criterion!r}")
-    thr = DEFAULT_THRESHOLDS[criterion] if iou_thr is None else _real(iou_thr)
-    if not 0.0 <= thr <= 1.0:
-        raise ValueError(f"iou_thr: expected a threshold in [0, 1], got {iou_thr!r}")
-    return thr
+    check_choice(criterion, "criterion", CRITERIA)
+    if iou_thr is None:
+        return DEFAULT_THRESHOLDS[criterion]
+    return check_float(iou_thr, "iou_thr", low=0.0, high=1.0)
 
 
 def _check_angle(angle_thr_deg) -> float:
     """The angle threshold in radians; ValueError unless it is a finite number of degrees >= 0."""
-    deg = _real(angle_thr_deg)
-    if not (np.isfinite(deg) and deg >= 0):
-        raise ValueError(f"angle_thr_deg: expected a finite threshold in degrees >= 0, got {angle_thr_deg!r}")
-    return np.deg2rad(deg)
+    return np.deg2rad(check_float(angle_thr_deg, "angle_thr_deg", low=0.0))
 
 
 def _overlap(pred: np.ndarray, gts: np.ndarray, criterion: str) -> np.ndarray:
@@ -463,8 +448,7 @@ def evaluate(predictions, samples, top_k=1, iou_thr=None, angle_thr_deg=30.0, cr
     """
     thr = _check_criterion(criterion, iou_thr)
     angle_thr = _check_angle(angle_thr_deg)
-    if isinstance(top_k, bool) or not isinstance(top_k, (int, np.integer)) or top_k < 1:
-        raise ValueError(f"top_k: expected a positive integer, got {top_k!r}")
+    top_k = check_int(top_k, "top_k", low=1)
     predictions, samples = _as_list(predictions, "predictions"), _as_list(samples, "samples")
     if len(predictions) != len(samples):
         raise ValueError(f"predictions and samples: lengths differ ({len(predictions)} vs {len(samples)})")

@@ -8,6 +8,7 @@ import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from course_lib.checks import MAX_PIXELS
 from course_lib.grasp import to_corners
 from course_lib.metrics import (
     CURVE_ANGLE_THRESHOLDS_DEG,
@@ -15,7 +16,6 @@ from course_lib.metrics import (
     angle_diff,
     evaluate,
     format_curve,
-    MAX_SIDE_PX,
     grasp_correct,
     intersection_area,
     iou,
@@ -281,21 +281,24 @@ def test_iou_empty_inputs():
 
 
 def test_iou_of_huge_rectangles():
-    """Sizes up to MAX_SIDE_PX (1e6 px) work: a box with itself has IoU 1, shifted by half its width 1/3.
-    Beyond it (a 1e200 px box, whose area overflows to inf and whose IoU with itself came out 0)
-    is a ValueError naming the argument and the limit."""
-    big = np.array([[0.0, 0.0, MAX_SIDE_PX, MAX_SIDE_PX, 0.3]])
+    """Sizes up to checks.MAX_PIXELS (1e6 px) work: a box with itself has IoU 1, shifted by half its
+    width 1/3.  Beyond it (a 1e200 px box, whose area overflows to inf and whose IoU with itself came
+    out 0), and centres beyond it, are a ValueError naming the argument and the limit (the grasp rule
+    of course_lib.checks.check_grasps)."""
+    big = np.array([[0.0, 0.0, MAX_PIXELS, MAX_PIXELS, 0.3]])
     assert iou(big, big)[0, 0] == pytest.approx(1.0, abs=1e-12)
     assert polygon_iou(big[0], big[0]) == pytest.approx(1.0, abs=1e-12)
-    half = big + [MAX_SIDE_PX / 2 * np.cos(0.3), -MAX_SIDE_PX / 2 * np.sin(0.3), 0, 0, 0]
+    half = big + [MAX_PIXELS / 2 * np.cos(0.3), -MAX_PIXELS / 2 * np.sin(0.3), 0, 0, 0]
     assert iou(big, half)[0, 0] == pytest.approx(1 / 3, abs=1e-9)
     huge = [[0.0, 0.0, 1e200, 1e200, 0.0]]
     for fn in (iou, intersection_area):
-        with pytest.raises(ValueError, match=r"^a: .*MAX_SIDE_PX.*1e\+200"):
+        with pytest.raises(ValueError, match=r"^a: row 0 .*MAX_PIXELS.*1e\+200"):
             fn(huge, huge)
-        with pytest.raises(ValueError, match=r"^b: .*MAX_SIDE_PX"):
-            fn(big, [[0, 0, 1.0, 2 * MAX_SIDE_PX, 0]])
-    with pytest.raises(ValueError, match=r"^predictions\[0\]: .*MAX_SIDE_PX"):
+        with pytest.raises(ValueError, match=r"^b: row 1 .*MAX_PIXELS"):
+            fn(big, [[0, 0, 1.0, 1.0, 0], [0, 0, 1.0, 2 * MAX_PIXELS, 0]])
+        with pytest.raises(ValueError, match=r"^b: row 0 .*MAX_PIXELS"):
+            fn(big, [[-2 * MAX_PIXELS, 0, 1.0, 1.0, 0]])
+    with pytest.raises(ValueError, match=r"^predictions\[0\]: .*MAX_PIXELS"):
         evaluate([huge], [big])
 
 
@@ -415,7 +418,7 @@ def test_grasp_correct_bad_arguments():
         grasp_correct(GT, GT, criterion="dice")
     with pytest.raises(ValueError, match="iou_thr"):
         grasp_correct(GT, GT, iou_thr=1.5)
-    for bad in (float("nan"), np.inf, -1.0, -1e-9, 1j, "30", None, {}):
+    for bad in (float("nan"), np.inf, -1.0, -1e-9, 1j, "30", None, {}, True):
         # NaN or a negative threshold made every prediction wrong (accuracy 0) without a word
         with pytest.raises(ValueError, match="^angle_thr_deg: "):
             grasp_correct(GT, GT, angle_thr_deg=bad)
