@@ -172,7 +172,7 @@ def render_event_sample(seed: int, light: str = "light", *, window_ms: float = E
     n_steps = max(int(np.ceil((warmup_ms + window_ms) * rate_hz / 1000.0 - 1e-9)), 1)
     emu, emu_meta = emulator_for(emulator, seed)
     scene, speed, direction, velocity = moving_scene(seed, n_steps / rate_hz, speed_mm_s, direction_deg, light,
-                                                      shadows, size, shape, scene_options, EVENT_SPEED_MM_S)
+                                                     shadows, size, shape, scene_options, EVENT_SPEED_MM_S)
     ev, t_us, (sample,) = emulate_motion(scene, velocity, rate_hz, n_steps, [n_steps], emu)
     t1 = int(t_us[-1])
     t0 = t1 - int(round(window_ms * 1000.0))
@@ -215,7 +215,7 @@ def render_event_sequence(seed: int, light: str = "light", *, n_rgb_frames: int 
     """
     seed = check_seed(seed)
     if (isinstance(n_rgb_frames, (bool, np.bool_)) or not isinstance(n_rgb_frames, (int, np.integer))
-            or n_rgb_frames < 1):
+        or n_rgb_frames < 1):
         raise ValueError(f"n_rgb_frames: expected a positive integer, got {n_rgb_frames!r}")
     rate_hz = check_number(rate_hz, "rate_hz")
     rgb_rate_hz = check_number(rgb_rate_hz, "rgb_rate_hz")
@@ -226,7 +226,7 @@ def render_event_sequence(seed: int, light: str = "light", *, n_rgb_frames: int 
     n_steps = int(rgb_steps[-1])
     emu, emu_meta = emulator_for(emulator, seed)
     scene, speed, direction, velocity = moving_scene(seed, n_steps / rate_hz, speed_mm_s, direction_deg, light,
-                                                      shadows, size, shape, scene_options, EVENT_SPEED_MM_S)
+                                                     shadows, size, shape, scene_options, EVENT_SPEED_MM_S)
     ev, t_us, samples = emulate_motion(scene, velocity, rate_hz, n_steps, rgb_steps, emu)
     meta = motion_meta(scene, scene.C0, speed, direction, velocity, rate_hz, emu_meta)
     meta.update(rgb_rate_hz=float(rgb_rate_hz), duration_s=n_steps / rate_hz)

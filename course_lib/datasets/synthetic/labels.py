@@ -88,84 +88,104 @@ def grasps_3d(objects, rng, max_opening_m, jaw_m, margin_m) -> tuple[Grasps3D, G
     and a 'too_wide' one if it has none yet.  All random draws are made
     first, object by object, so they do not depend on which grasps survive.
     """
-    draws = []
-    for ob in objects:
-        n = len(ob.spec.proposals)
-        draws.append(dict(
-            jitter=rng.uniform(-ANGLE_JITTER_RAD, ANGLE_JITTER_RAD, n),
-            order=rng.random(n),  # which positives get turned
-            turn=rng.uniform(np.pi / 4, np.pi / 2, n) * rng.choice([-1.0, 1.0], n),
-            wide=rng.uniform(1.2, 1.6), wide_pick=rng.random(),
-            off=rng.uniform([0.0, 0.01, -np.pi, 0.03], [2 * np.pi, 0.04, np.pi, 0.07]),  # phi, gap, angle, width
-        ))
-
-    # chords of every proposal against its own object, then one collision test for all
-    cand = []
-    for ob, dr in zip(objects, draws):
-        (px, py, yaw), prop = ob.pose, ob.spec.proposals
-        c, s = np.cos(yaw), np.sin(yaw)
-        angle = prop[:, 2] + yaw + dr["jitter"]
-        cx, cy = px + c * prop[:, 0] - s * prop[:, 1], py + s * prop[:, 0] + c * prop[:, 1]
-        dx, dy = np.cos(angle), np.sin(angle)
-        lo, hi = shapes.chord(ob.prims, cx, cy, dx, dy)
-        ok = np.isfinite(lo)
-        lo, hi = np.where(ok, lo, 0.0), np.where(ok, hi, 0.0)
-        cand.append((cx + (lo + hi) / 2 * dx, cy + (lo + hi) / 2 * dy, angle, hi - lo, ok))
-    off = []
-    for ob, dr in zip(objects, draws):
-        x0, y0, x1, y1 = shapes.prims_bounds(ob.prims)
-        phi, gap, a, w = dr["off"]
-        dist = np.hypot(x1 - x0, y1 - y0) / 2 + gap
-        off.append(((x0 + x1) / 2 + dist * np.cos(phi), (y0 + y1) / 2 + dist * np.sin(phi), a, w))
-    mx = np.concatenate([c[0] for c in cand] + [[o[0] for o in off]])
-    my = np.concatenate([c[1] for c in cand] + [[o[1] for o in off]])
-    ang = np.concatenate([c[2] for c in cand] + [[o[2] for o in off]])
-    half = np.concatenate([c[3] / 2 + margin_m for c in cand] + [[o[3] / 2 for o in off]])
-    collides = finger_collision(objects, mx, my, np.cos(ang), np.sin(ang), half, jaw_m)
-    splits = np.cumsum([len(c[0]) for c in cand])
-    per_object, off_collides = np.split(collides[:splits[-1]], splits[:-1]), collides[splits[-1]:]
+    draws = [_draw(ob, rng) for ob in objects]
+    cand = [_chords(ob, dr) for ob, dr in zip(objects, draws)]
+    off = [_off_object(ob, dr) for ob, dr in zip(objects, draws)]
+    per_object, off_collides = _collisions(objects, cand, off, margin_m, jaw_m)
     all_prims = [p for ob in objects for p in ob.prims]
-
     pos, neg = [], []
     for k, (ob, dr) in enumerate(zip(objects, draws)):
-        h = ob.spec.height_m
-        cx, cy, angle, width, ok = cand[k]
-        ok = ok & ~per_object[k]
-        fits, wide = ok & (width <= max_opening_m), ok & (width > max_opening_m)
-        for sel, kind, bucket in ((fits, "positive", pos), (wide, "too_wide", neg)):
-            n = int(sel.sum())
-            bucket.append(Grasps3D(np.c_[cx[sel], cy[sel], np.full(n, h)], angle[sel], width[sel] + 2 * margin_m,
-                                   np.full(n, ob.id), np.full(n, kind)))
-        ob_pos = pos[-1]
-
-        # wrong angle: turn a positive; keep it only if the part no longer fits between the fingers
-        picks = np.flatnonzero(fits)[np.argsort(dr["order"][fits], kind="stable")][:2]
-        if len(picks):
-            a2 = angle[picks] + dr["turn"][picks]
-            l2, h2 = shapes.chord(ob.prims, cx[picks], cy[picks], np.cos(a2), np.sin(a2))
-            w2 = width[picks] + 2 * margin_m
-            bad = np.isfinite(l2) & (np.maximum(-l2, h2) > w2 / 2 - margin_m / 2)
-            n = int(bad.sum())
-            neg.append(Grasps3D(np.c_[cx[picks][bad], cy[picks][bad], np.full(n, h)], a2[bad], w2[bad],
-                                np.full(n, ob.id), np.full(n, "wrong_angle")))
-
-        # too wide: if the shape gave none, an opening wider than the gripper can open, on the object
-        if not wide.any():
-            if len(ob_pos.angle):
-                j = int(dr["wide_pick"] * len(ob_pos.angle))
-                centre, a = ob_pos.centre[j], ob_pos.angle[j]
-            else:
-                centre, a = np.array([ob.pose[0], ob.pose[1], h]), ob.pose[2]
-            if shapes.inside(ob.prims, centre[0], centre[1]):
-                neg.append(Grasps3D(centre[None], np.array([a]), np.array([max_opening_m * dr["wide"]]),
-                                    np.array([ob.id]), np.array(["too_wide"])))
-
+        ob_pos, ob_neg = _label_object(ob, dr, cand[k], per_object[k], max_opening_m, margin_m)
+        pos.append(ob_pos)
+        neg.extend(ob_neg)
         # off the object: on the table beside it, clear of every object
         ox, oy, a, w = off[k]
         if not shapes.inside(all_prims, ox, oy) and not off_collides[k]:
             neg.append(Grasps3D(np.array([[ox, oy, 0.0]]), np.array([a]), np.array([w]), np.array([0]),
                                 np.array(["off_object"])))
     return Grasps3D.concat(pos), Grasps3D.concat(neg)
+
+
+def _draw(ob, rng) -> dict:
+    """Every random draw of one object's labels (made before any test, so they do not depend on the outcome)."""
+    n = len(ob.spec.proposals)
+    return dict(
+        jitter=rng.uniform(-ANGLE_JITTER_RAD, ANGLE_JITTER_RAD, n),
+        order=rng.random(n),  # which positives get turned
+        turn=rng.uniform(np.pi / 4, np.pi / 2, n) * rng.choice([-1.0, 1.0], n),
+        wide=rng.uniform(1.2, 1.6), wide_pick=rng.random(),
+        off=rng.uniform([0.0, 0.01, -np.pi, 0.03], [2 * np.pi, 0.04, np.pi, 0.07]),  # phi, gap, angle, width
+    )
+
+
+def _chords(ob, dr):
+    """The chord of each proposal of ``ob`` through its own footprint: (cx, cy, angle, width, ok) arrays,
+    (cx, cy) the chord's middle (table frame), ok False where the line misses the footprint."""
+    (px, py, yaw), prop = ob.pose, ob.spec.proposals
+    c, s = np.cos(yaw), np.sin(yaw)
+    angle = prop[:, 2] + yaw + dr["jitter"]
+    cx, cy = px + c * prop[:, 0] - s * prop[:, 1], py + s * prop[:, 0] + c * prop[:, 1]
+    dx, dy = np.cos(angle), np.sin(angle)
+    lo, hi = shapes.chord(ob.prims, cx, cy, dx, dy)
+    ok = np.isfinite(lo)
+    lo, hi = np.where(ok, lo, 0.0), np.where(ok, hi, 0.0)
+    return cx + (lo + hi) / 2 * dx, cy + (lo + hi) / 2 * dy, angle, hi - lo, ok
+
+
+def _off_object(ob, dr) -> tuple:
+    """The off-object candidate of ``ob``: (x, y, angle, width) on the table just beyond its bounding circle."""
+    x0, y0, x1, y1 = shapes.prims_bounds(ob.prims)
+    phi, gap, a, w = dr["off"]
+    dist = np.hypot(x1 - x0, y1 - y0) / 2 + gap
+    return (x0 + x1) / 2 + dist * np.cos(phi), (y0 + y1) / 2 + dist * np.sin(phi), a, w
+
+
+def _collisions(objects, cand, off, margin_m, jaw_m):
+    """One finger-collision test for every candidate: (a bool array per object, one bool per off-object one)."""
+    mx = np.concatenate([c[0] for c in cand] + [[o[0] for o in off]])
+    my = np.concatenate([c[1] for c in cand] + [[o[1] for o in off]])
+    ang = np.concatenate([c[2] for c in cand] + [[o[2] for o in off]])
+    half = np.concatenate([c[3] / 2 + margin_m for c in cand] + [[o[3] / 2 for o in off]])
+    collides = finger_collision(objects, mx, my, np.cos(ang), np.sin(ang), half, jaw_m)
+    splits = np.cumsum([len(c[0]) for c in cand])
+    return np.split(collides[:splits[-1]], splits[:-1]), collides[splits[-1]:]
+
+
+def _label_object(ob, dr, cand, collides, max_opening_m, margin_m) -> tuple[Grasps3D, list[Grasps3D]]:
+    """One object's positives, and its 'too_wide' and 'wrong_angle' negatives in that order."""
+    h = ob.spec.height_m
+    cx, cy, angle, width, ok = cand
+    ok = ok & ~collides
+    fits, wide = ok & (width <= max_opening_m), ok & (width > max_opening_m)
+    pos, neg = [], []
+    for sel, kind, bucket in ((fits, "positive", pos), (wide, "too_wide", neg)):
+        n = int(sel.sum())
+        bucket.append(Grasps3D(np.c_[cx[sel], cy[sel], np.full(n, h)], angle[sel], width[sel] + 2 * margin_m,
+                               np.full(n, ob.id), np.full(n, kind)))
+    ob_pos = pos[-1]
+
+    # wrong angle: turn a positive; keep it only if the part no longer fits between the fingers
+    picks = np.flatnonzero(fits)[np.argsort(dr["order"][fits], kind="stable")][:2]
+    if len(picks):
+        a2 = angle[picks] + dr["turn"][picks]
+        l2, h2 = shapes.chord(ob.prims, cx[picks], cy[picks], np.cos(a2), np.sin(a2))
+        w2 = width[picks] + 2 * margin_m
+        bad = np.isfinite(l2) & (np.maximum(-l2, h2) > w2 / 2 - margin_m / 2)
+        n = int(bad.sum())
+        neg.append(Grasps3D(np.c_[cx[picks][bad], cy[picks][bad], np.full(n, h)], a2[bad], w2[bad],
+                            np.full(n, ob.id), np.full(n, "wrong_angle")))
+
+    # too wide: if the shape gave none, an opening wider than the gripper can open, on the object
+    if not wide.any():
+        if len(ob_pos.angle):
+            j = int(dr["wide_pick"] * len(ob_pos.angle))
+            centre, a = ob_pos.centre[j], ob_pos.angle[j]
+        else:
+            centre, a = np.array([ob.pose[0], ob.pose[1], h]), ob.pose[2]
+        if shapes.inside(ob.prims, centre[0], centre[1]):
+            neg.append(Grasps3D(centre[None], np.array([a]), np.array([max_opening_m * dr["wide"]]),
+                                np.array([ob.id]), np.array(["too_wide"])))
+    return ob_pos, neg
 
 
 def project_grasps(g: Grasps3D, K, Rot, C, jaw_m, owner) -> tuple[np.ndarray, np.ndarray]:

@@ -19,7 +19,7 @@ __all__ = ["render_sequence", "moving_scene", "camera_at"]
 
 
 def moving_scene(seed: int, duration_s: float, speed_mm_s, direction_deg, light, shadows, size, shape,
-                  scene_options: dict, speed_range_mm_s=(10.0, 50.0)) -> tuple[Scene, float, float, np.ndarray]:
+                 scene_options: dict, speed_range_mm_s=(10.0, 50.0)) -> tuple[Scene, float, float, np.ndarray]:
     """The scene of a camera moving for ``duration_s``: (scene, speed mm/s, direction deg, velocity (2,) m/s).
 
     Speed (default drawn uniformly in ``speed_range_mm_s``) and direction
@@ -98,30 +98,10 @@ def render_sequence(seed: int, *, duration_s: float = 0.1, rate_hz: float = 1000
     if rgb_rate_hz > rate_hz:
         raise ValueError(f"rgb_rate_hz: {rgb_rate_hz} is above rate_hz {rate_hz}; RGB frames lie on the high-rate grid")
     scene, speed, direction, velocity = moving_scene(seed, duration_s, speed_mm_s, direction_deg, light, shadows,
-                                                      size, shape, scene_options)
+                                                     size, shape, scene_options)
 
-    n_frames = int(np.floor(duration_s * rate_hz + 1e-9)) + 1
-    t_s = np.arange(n_frames) / rate_hz
-    t_us = np.rint(t_s * 1e6).astype(np.int64)
-    n_rgb = int(np.floor(duration_s * rgb_rate_hz + 1e-9)) + 1
-    rgb_index = np.unique(np.minimum(np.rint(np.arange(n_rgb) * rate_hz / rgb_rate_hz).astype(np.int64), n_frames - 1))
-
-    frames = np.empty((n_frames, *scene.shape), np.float32)
-    rgb_frames, depth, instances, labels, label_ids, neg_labels, objects_pf = [], [], [], [], [], [], []
-    rgb_set = {int(k): j for j, k in enumerate(rgb_index)}
-    for k in range(n_frames):
-        C = camera_at(scene, velocity, t_s[k])
-        view = render.cast(scene.objects, scene.K, scene.R, C, scene.rays)
-        frames[k] = luminance_dn(scene, view)
-        if k in rgb_set:
-            out = render_view(scene, C, stream(seed, SENSOR, rgb_set[k]), view)
-            rgb_frames.append(out["rgb"])
-            depth.append(out["depth"])
-            instances.append(out["instances"])
-            labels.append(out["grasps"])
-            label_ids.append(out["grasp_index"].astype(np.int64))
-            neg_labels.append(out["neg_grasps"])
-            objects_pf.append(object_dicts(scene, out["instances"]))
+    t_s, t_us, rgb_index = _frame_times(duration_s, rate_hz, rgb_rate_hz)
+    frames, at_rgb = _render_frames(scene, seed, velocity, t_s, rgb_index)
     meta = scene_meta(scene, scene.C0)
     meta.update(speed_mm_s=float(speed), direction_deg=float(direction), velocity_m_s=[float(v) for v in velocity],
                 duration_s=float(duration_s), rate_hz=float(rate_hz), rgb_rate_hz=float(rgb_rate_hz),
@@ -129,15 +109,51 @@ def render_sequence(seed: int, *, duration_s: float = 0.1, rate_hz: float = 1000
     return {
         "frames": frames,
         "t_us": t_us,
-        "rgb_frames": np.stack(rgb_frames),
+        "rgb_frames": np.stack(at_rgb["rgb"]),
         "rgb_t_us": t_us[rgb_index],
         "rgb_index": rgb_index,
-        "labels": labels,
-        "label_ids": label_ids,
-        "neg_labels": neg_labels,
-        "depth": np.stack(depth),
-        "instances": np.stack(instances),
-        "objects_per_frame": objects_pf,
+        "labels": at_rgb["labels"],
+        "label_ids": at_rgb["label_ids"],
+        "neg_labels": at_rgb["neg_labels"],
+        "depth": np.stack(at_rgb["depth"]),
+        "instances": np.stack(at_rgb["instances"]),
+        "objects_per_frame": at_rgb["objects"],
         "K": scene.K.copy(),
         "meta": meta,
     }
+
+
+def _frame_times(duration_s: float, rate_hz: float, rgb_rate_hz: float):
+    """render_sequence's frame times: (t_s (T,) seconds, t_us (T,) int64, rgb_index (F,) int64 into them)."""
+    n_frames = int(np.floor(duration_s * rate_hz + 1e-9)) + 1
+    t_s = np.arange(n_frames) / rate_hz
+    t_us = np.rint(t_s * 1e6).astype(np.int64)
+    n_rgb = int(np.floor(duration_s * rgb_rate_hz + 1e-9)) + 1
+    rgb_index = np.unique(np.minimum(np.rint(np.arange(n_rgb) * rate_hz / rgb_rate_hz).astype(np.int64), n_frames - 1))
+    return t_s, t_us, rgb_index
+
+
+def _render_frames(scene: Scene, seed: int, velocity, t_s, rgb_index) -> tuple[np.ndarray, dict]:
+    """The luminance frames (T, H, W) float32 at the times t_s, and the full renders at ``rgb_index``.
+
+    The j-th full render takes its sensor noise from stream (SENSOR, j) of
+    the seed.  Returns (frames, {"rgb", "depth", "instances", "labels",
+    "label_ids", "neg_labels", "objects": one list entry per RGB frame}).
+    """
+    frames = np.empty((len(t_s), *scene.shape), np.float32)
+    at_rgb = {key: [] for key in ("rgb", "depth", "instances", "labels", "label_ids", "neg_labels", "objects")}
+    rgb_set = {int(k): j for j, k in enumerate(rgb_index)}
+    for k in range(len(t_s)):
+        C = camera_at(scene, velocity, t_s[k])
+        view = render.cast(scene.objects, scene.K, scene.R, C, scene.rays)
+        frames[k] = luminance_dn(scene, view)
+        if k in rgb_set:
+            out = render_view(scene, C, stream(seed, SENSOR, rgb_set[k]), view)
+            at_rgb["rgb"].append(out["rgb"])
+            at_rgb["depth"].append(out["depth"])
+            at_rgb["instances"].append(out["instances"])
+            at_rgb["labels"].append(out["grasps"])
+            at_rgb["label_ids"].append(out["grasp_index"].astype(np.int64))
+            at_rgb["neg_labels"].append(out["neg_grasps"])
+            at_rgb["objects"].append(object_dicts(scene, out["instances"]))
+    return frames, at_rgb

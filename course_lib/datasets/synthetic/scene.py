@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from course_lib.datasets.synthetic import render, shapes
+from course_lib.datasets.synthetic import render, sensor, shapes
 from course_lib.datasets.synthetic.arguments import SHAPES, check_seed, scene_args
 from course_lib.datasets.synthetic.labels import Grasps3D, grasps_3d, project_grasps
 from course_lib.datasets.synthetic.layout import check_layout, layout_place, layout_spec, place, visible_region
@@ -123,7 +123,7 @@ def make_scene(seed, shape, *, families, n_objects, camera_height_m, tilt_deg, t
     return Scene(
         seed=seed, shape=shape, K=K, R=Rot, C0=C0, rays=rays, tilt_deg=float(tilt), tilt_axis_deg=float(axis),
         lighting=render.Lighting(direction, float(ambient), bool(shadows)), light=light, gain=float(gain),
-        read_noise_dn=read_noise, exposure=np.float32(255.0 * gain) * render.vignette(shape, 0.3 * vig),
+        read_noise_dn=read_noise, exposure=np.float32(255.0 * gain) * sensor.vignette(shape, 0.3 * vig),
         table=table, table_pattern=table_pattern,
         objects=objects, depth_loss=depth_loss, touching=bool(actual_touch), positives=positives,
         negatives=negatives, jaw_m=float(jaw_m),
@@ -136,7 +136,7 @@ def make_scene(seed, shape, *, families, n_objects, camera_height_m, tilt_deg, t
 def luminance_dn(scene: Scene, view: render.View) -> np.ndarray:
     """(H, W) float32 linear luminance in digital numbers 0..255, noise-free, through the lens blur."""
     dn = render.shade(scene.objects, view, scene.K, scene.R, scene.table, scene.lighting, "lum", scene.exposure)
-    dn = render.lens_blur(dn)
+    dn = sensor.lens_blur(dn)
     return np.minimum(dn, 255.0, out=dn)
 
 
@@ -160,9 +160,9 @@ def render_view(scene: Scene, C, rng, view: render.View | None = None) -> dict:
     if view is None:
         view = render.cast(scene.objects, scene.K, scene.R, C, scene.rays)
     dn = render.shade(scene.objects, view, scene.K, scene.R, scene.table, scene.lighting, "rgb", scene.exposure)
-    rgb = render.expose(render.lens_blur(dn), scene.read_noise_dn, rng)
+    rgb = sensor.expose(sensor.lens_blur(dn), scene.read_noise_dn, rng)
     depth_true = view.depth
-    depth = render.sense_depth(depth_true, depth_dropout(scene, view.owner, rng), rng)
+    depth = sensor.sense_depth(depth_true, depth_dropout(scene, view.owner, rng), rng)
     grasps, keep = project_grasps(scene.positives, scene.K, scene.R, C, scene.jaw_m, view.owner)
     negs, nkeep = project_grasps(scene.negatives, scene.K, scene.R, C, scene.jaw_m, view.owner)
     return dict(rgb=rgb, depth=depth, depth_true=depth_true, grasps=grasps, grasp_index=keep, neg_grasps=negs,
