@@ -185,3 +185,17 @@ def test_object_wise_errors(args, match):
         splits.object_wise(*args)
     with pytest.raises(ValueError, match="indices"):
         splits.object_wise([1, 2, 3], indices=[0, 1])
+
+
+@pytest.mark.parametrize(
+    "kw, why",
+    [({"ratio": float("nan")}, "^ratio: expected a finite number"), ({"ratio": "0.8"}, "^ratio: "),
+     ({"ratio": True}, "^ratio: "), ({"folds": True}, "^folds: expected an integer"), ({"folds": 2.0}, "^folds: "),
+     ({"seed": None}, "^seed: "), ({"seed": -1}, "^seed: "), ({"seed": "0"}, "^seed: ")],
+)
+def test_bad_arguments_name_themselves(kw, why):
+    """Arguments go through course_lib.checks: ValueError naming the argument (a TypeError or a silent
+    fresh-entropy seed before)."""
+    for split in (lambda: splits.image_wise(10, **kw), lambda: splits.object_wise(list(range(10)), **kw)):
+        with pytest.raises(ValueError, match=why):
+            split()

@@ -270,8 +270,11 @@ def depth_from_pcd(path: os.PathLike | str, shape: tuple[int, int] = CORNELL_SHA
     return _depth_from_pcd(path, shape, inpaint)[0]
 
 
-def _depth_from_pcd(path, shape, inpaint: bool) -> tuple[np.ndarray, int]:
-    """``depth_from_pcd`` and the number of its pixels that had no valid point (before inpainting)."""
+def _depth_from_pcd(path, shape, inpaint: bool, shape_of: Path | None = None) -> tuple[np.ndarray, int]:
+    """``depth_from_pcd`` and the number of its pixels that had no valid point (before inpainting).
+
+    shape_of: the image whose size ``shape`` is, named in the error for an index outside it.
+    """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such file")
@@ -291,7 +294,7 @@ def _depth_from_pcd(path, shape, inpaint: bool) -> tuple[np.ndarray, int]:
         row = int(np.argmax(bad))
         raise ValueError(
             f"{path}, line {_io.data_line_number(path, row, skip)}: index {float(index[row]):g} is not a pixel of a "
-            f"{shape[0]} x {shape[1]} image"
+            f"{shape[0]} x {shape[1]} image" + ("" if shape_of is None else f" (the size of {shape_of})")
         )
     xyz = data[:, [columns["x"], columns["y"], columns["z"]]]
     valid = np.all(np.isfinite(xyz), axis=1)
@@ -465,7 +468,7 @@ def _load_files(index: int, files: dict[str, Path], build_root: Path | None = No
             )
         (depth, n_missing), depth_source = _io.depth_from_file(raw, files["depth_tiff"]), "tiff"
     elif "pcd" in files:
-        (depth, n_missing), depth_source = _depth_from_pcd(files["pcd"], shape, True), "pcd"
+        (depth, n_missing), depth_source = _depth_from_pcd(files["pcd"], shape, True, files["rgb"]), "pcd"
     else:
         raise FileNotFoundError(
             f"{files['rgb'].parent}: sample {index} has no depth: neither {stem}d.tiff nor the point cloud "
@@ -547,13 +550,15 @@ def load_sample(root: os.PathLike | str, index: int) -> dict:
     files = _find_files(root, index)
     if "rgb" not in files:
         raise FileNotFoundError(f"{root}: no pcd{index:04d}r.png under it{_finish_hint(root if build else None)}")
-    return _load_files(index, files, root if build is not None and index in _build_indices(build) else None)
+    return _load_files(index, files, root if build is not None and index in _build_indices(build, root) else None)
 
 
-def _build_indices(manifest: dict) -> set[int]:
-    """The scene indices a build manifest lists (n scenes: 0..n-1)."""
+def _build_indices(manifest: dict, root: Path) -> set[int]:
+    """The scene indices a build manifest lists (n scenes: 0..n-1), or ValueError naming the manifest."""
     n = manifest.get("n")
-    return set(range(n)) if isinstance(n, int) and not isinstance(n, bool) and n >= 0 else set()
+    if isinstance(n, bool) or not isinstance(n, int) or not 0 <= n <= 10**7:
+        raise ValueError(f"{root / 'manifest.json'}: 'n' must be the number of scenes, got {str(n)[:40]}")
+    return set(range(n))
 
 
 def _instance_image(objects, shape) -> tuple[np.ndarray, list[dict]]:
@@ -694,7 +699,7 @@ class CornellDataset:
         self._build_root = None
         if build is not None:
             self._build_root = self.root
-            for i in sorted(_build_indices(build)):  # every listed scene is whole
+            for i in sorted(_build_indices(build, self.root)):  # every listed scene is whole
                 _check_files_complete(i, scanned.get(i, {}), self.root)
         self._files = {i: f for i, f in scanned.items() if "rgb" in f}
         if not self._files:

@@ -7,8 +7,8 @@
 * Object-wise: split the *objects*, so that no object appears in both train
   and test; it measures generalisation to unseen objects.
 
-Both are deterministic functions of ``seed`` (an int, or a
-``numpy.random.Generator`` that is drawn from).  Every split returns sorted
+Both are deterministic functions of ``seed`` (a non-negative int, or a
+``numpy.random.Generator`` that is drawn from; ``checks.as_rng``).  Every split returns sorted
 int64 arrays of sample indices.
 """
 
@@ -18,6 +18,8 @@ import operator
 from typing import Hashable, Sequence
 
 import numpy as np
+
+from course_lib import checks
 
 __all__ = ["image_wise", "object_wise"]
 
@@ -41,19 +43,14 @@ def _sample_indices(n_or_indices) -> np.ndarray:
 
 
 def _check_ratio(ratio) -> float:
-    r = float(ratio)
+    r = checks.check_float(ratio, "ratio")
     if not 0.0 < r < 1.0:
         raise ValueError(f"ratio: the train fraction must be in (0, 1), got {ratio!r}")
     return r
 
 
 def _check_folds(folds, n: int, what: str) -> int:
-    try:
-        k = operator.index(folds)
-    except TypeError:
-        raise ValueError(f"folds: expected an integer >= 2, got {folds!r}") from None
-    if k < 2:
-        raise ValueError(f"folds: expected an integer >= 2, got {k}")
+    k = checks.check_int(folds, "folds", low=2)
     if k > n:
         raise ValueError(f"folds: {k} folds need at least {k} {what}, got {n}")
     return k
@@ -87,7 +84,7 @@ def image_wise(n_or_indices, ratio: float = 0.8, folds: int | None = None, seed=
     [2, 2, 2, 2, 2]
     """
     idx = _sample_indices(n_or_indices)
-    rng = np.random.default_rng(seed)
+    rng = checks.as_rng(seed)
     perm = idx[rng.permutation(len(idx))]
     if folds is None:
         n_train = _n_train(_check_ratio(ratio), len(idx), "samples")
@@ -182,7 +179,7 @@ def object_wise(
     for o in sorted(parent, key=_key):
         groups.setdefault(find(o), []).append(o)
     roots = sorted(groups, key=_key)
-    rng = np.random.default_rng(seed)
+    rng = checks.as_rng(seed)
     order = [roots[i] for i in rng.permutation(len(roots))]
     rank = {r: pos for pos, r in enumerate(order)}  # position of each group in the shuffled order
     sample_rank = np.array([rank[find(objs[0])] for objs in per_sample], dtype=np.int64)
