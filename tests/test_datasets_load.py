@@ -185,3 +185,15 @@ def test_finish_command_for_numbered_sizes(tmp_path):
 
     assert _fileio.finish_command(tmp_path / "mine", {"size": "custom", "n": 7, "seed": 3, "sequences": [{}]}) == (
         f"python -m course_lib data --size 7 --out {tmp_path / 'mine'} --seed 3 --sequences 1")
+
+
+@pytest.mark.parametrize("n", [10**30, -1, "32", True])
+def test_manifest_with_a_bad_scene_count_is_named(tiny_copy, n):
+    """A huge n used to be range()-ed over (it would hang); any n that is not a count is refused."""
+    import json
+
+    doc = json.loads((tiny_copy / "manifest.json").read_text())
+    doc["n"] = n
+    (tiny_copy / "manifest.json").write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match=r"manifest\.json: 'n' must be the number of scenes"):
+        datasets.load("tiny")
