@@ -460,3 +460,12 @@ def test_load_labels_rectangle_rule(tmp_path):
     p.write_text("0 0 4 0 4 2 0 2\n1 1 1 1 1 1 1 1\n")
     with pytest.warns(UserWarning, match="dropped 1 of 2 rectangles: 1 of zero size"):
         assert neurograsp.load_labels(p).shape == (1, 5)
+
+
+def test_save_sequence_refuses_times_it_could_not_read_back(tmp_path):
+    frames, t_us, labels, ev, _ = make_sequence(seed=12, T=2)
+    with pytest.raises(ValueError, match="t_us: frame timestamps must be within"):
+        neurograsp.save_sequence(tmp_path / "a", frames, np.array([0, 2**60]), labels, ev)
+    ev["t"][-1] = 2**60
+    with pytest.raises(ValueError, match="events: times must be within"):
+        neurograsp.save_sequence(tmp_path / "b", frames, t_us, labels, ev)

@@ -603,7 +603,7 @@ def save_sample(root: os.PathLike | str, index: int, sample: dict, overwrite: bo
     their masks, and ``sample['meta']`` less the keys ``load_sample`` adds).
 
     sample: ``rgb`` (H, W, 3) uint8, ``depth`` (H, W) float (cast to
-    float32; finite, >= 0), ``K`` 3x3, ``grasps`` (M, 5); optional
+    float32; ``checks.check_depth``: finite, 0-10 m), ``K`` 3x3, ``grasps`` (M, 5); optional
     ``neg_grasps`` (default none), ``objects`` (dicts with an ``id`` in
     1..65535 and a (H, W) bool ``mask``; masks must not overlap; other fields
     must be JSON-able; numpy arrays are stored as lists) and ``meta``

@@ -315,10 +315,12 @@ def save_sequence(
     labels: T arrays of (M_k, 5) grasps.  events: an ``EVENT_DTYPE`` array,
     sorted, inside ``sensor_size``.  meta: JSON-able dict (light, seed, ...);
     its 'K' and 'sensor_size', if any, are used when the arguments are None.
-    depth: None or (T, H, W) float metres.  K: 3x3 (default: a 60 degree
-    pinhole of the frame size).  sensor_size: (H, W) of the event sensor
-    (default: the frame size).  Events and timestamps are written in
-    microseconds.
+    depth: None or (T, H, W) float metres (``checks.check_depth``: finite,
+    0-10 m).  K: 3x3 (default: a 60 degree pinhole of the frame size).
+    sensor_size: (H, W) of the event sensor (``checks.check_sensor_size``;
+    default: the frame size).  Events and timestamps are written in
+    microseconds; every time must be within ``MAX_TIME_US``, so that
+    ``load_sequence`` reads the files back.
 
     Bad input raises ValueError naming the argument.  Existing files raise
     FileExistsError unless ``overwrite=True``; with it, depth files of these
@@ -338,6 +340,8 @@ def save_sequence(
         raise ValueError(f"t_us: expected ({T},) integer microseconds, got shape {t.shape} dtype {t.dtype}")
     if T > 1 and np.any(np.diff(t) <= 0):
         raise ValueError("t_us: frame timestamps must be strictly increasing")
+    if max(-int(t.min()), int(t.max())) > MAX_TIME_US:
+        raise ValueError(f"t_us: frame timestamps must be within +-{MAX_TIME_US} us (2^53)")
     if len(labels) != T:
         raise ValueError(f"labels: expected {T} grasp arrays (one per frame), got {len(labels)}")
     grasps = [np.zeros((0, 5)) if np.asarray(g).size == 0 else as_grasps(g, f"labels[{k}]") for k, g in enumerate(labels)]
@@ -355,6 +359,8 @@ def save_sequence(
     ev = as_events(events, "events")
     if ev.size and (ev["x"].max() >= sensor_size[1] or ev["y"].max() >= sensor_size[0]):
         raise ValueError(f"events: x or y outside sensor_size (H, W) = {sensor_size}")
+    if ev.size and max(-int(ev["t"][0]), int(ev["t"][-1])) > MAX_TIME_US:
+        raise ValueError(f"events: times must be within +-{MAX_TIME_US} us (2^53)")
     if depth is not None:
         if len(depth) != T:
             raise ValueError(f"depth: expected {T} depth images, got {len(depth)}")
