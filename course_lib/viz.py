@@ -43,6 +43,7 @@ __all__ = [
     "JAW_COLOR",
     "OPENING_COLOR",
     "palette",
+    "display_gain",
     "draw_grasps",
     "draw_corners",
     "draw_masks",
@@ -60,6 +61,7 @@ __all__ = [
     "as_color",
     "put_label",
     "FONT",
+    "LABEL_SCALE",
     "CMAPS",
 ]
 
@@ -69,8 +71,10 @@ JAW_COLOR = (255, 0, 0)
 OPENING_COLOR = (0, 0, 255)
 
 _SHIFT = 4  # cv2 fixed-point bits: coordinates are drawn to 1/16 pixel
-#: The font of every label drawn into an image.
+#: The font of every label drawn into an image, and the scale of :func:`put_label`'s labels
+#: (capitals about 10 px tall, 12 px from the top of an 'l' to the tail of a 'p').
 FONT = cv2.FONT_HERSHEY_SIMPLEX
+LABEL_SCALE = 0.45
 
 #: The OpenCV colour maps :func:`depth_to_rgb` and :func:`draw_height_map` take, by name.
 CMAPS = {
@@ -112,10 +116,42 @@ def _fixed(p: np.ndarray) -> tuple[int, int]:
     return int(round(float(p[0]) * (1 << _SHIFT))), int(round(float(p[1]) * (1 << _SHIFT)))
 
 
-def put_label(img: np.ndarray, text: str, org: tuple[int, int], scale: float = 0.35) -> None:
-    """White text with a dark outline, legible on any background (draws in place)."""
-    cv2.putText(img, text, org, FONT, scale, (0, 0, 0), 3, cv2.LINE_AA)
-    cv2.putText(img, text, org, FONT, scale, (255, 255, 255), 1, cv2.LINE_AA)
+def put_label(img: np.ndarray, text: str, org: tuple[int, int], scale: float | None = None) -> None:
+    """White text with a one-pixel dark outline, legible on any background (draws in place).
+
+    img: (H, W, 3) uint8, changed in place.  org: the text's bottom-left
+    corner (x, y) in pixels, as ``cv2.putText``.  scale: the font scale
+    (default ``LABEL_SCALE``: 12 px from the top of an 'l' to the tail of a 'p').  The outline is the
+    same thin text drawn one pixel off in each of the 8 directions, so it
+    follows the letters exactly (a thicker stroke would advance each glyph
+    further and leave ghost letters beside the text).
+    """
+    scale = LABEL_SCALE if scale is None else float(scale)
+    x, y = int(org[0]), int(org[1])
+    for dx, dy in ((-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0), (-1, 1), (0, 1), (1, 1)):
+        cv2.putText(img, text, (x + dx, y + dy), FONT, scale, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, text, (x, y), FONT, scale, (255, 255, 255), 1, cv2.LINE_AA)
+
+
+def display_gain(rgb, target: float = 200.0, percentile: float = 99.0, max_gain: float = 8.0):
+    """A dark image brightened for display only: ``(image, gain)``, the gain to say in the caption.
+
+    rgb: (H, W, 3) or (H, W) uint8.  The gain brings the ``percentile`` of
+    the pixel values up to ``target`` (never down: a lit image keeps gain
+    1), at most ``max_gain``; values are multiplied, rounded and clipped to
+    255.  Only for showing a dark scene: the data keep their values.
+    Returns a new (H, W, 3) uint8 image and the gain (a float >= 1).
+
+    >>> img, gain = display_gain(np.full((2, 2, 3), 25, np.uint8))
+    >>> gain, int(img[0, 0, 0])
+    (8.0, 200)
+    """
+    out = as_rgb(rgb)
+    level = float(np.percentile(out, percentile)) if out.size else 0.0
+    gain = float(min(max(target / max(level, 1e-9), 1.0), max_gain))
+    if gain > 1.0:
+        out = np.clip(np.rint(out * gain), 0, 255).astype(np.uint8)
+    return out, gain
 
 
 def palette(n: int) -> np.ndarray:
@@ -308,7 +344,7 @@ def draw_masks(rgb, masks, alpha: float = 0.4, colors=None, labels=True) -> np.n
             ys, xs = np.nonzero(stack[j])
             if xs.size:
                 # above the mask's box (inside it when at the top edge), clear of grasp centres
-                (_, text_h), _ = cv2.getTextSize(text[j], FONT, 0.35, 1)
+                (_, text_h), _ = cv2.getTextSize(text[j], FONT, LABEL_SCALE, 1)
                 top = int(ys.min())
                 y = top - 3 if top - 3 >= text_h else top + text_h + 2
                 put_label(out, text[j], (int(xs.min()), y))

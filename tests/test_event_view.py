@@ -546,3 +546,42 @@ def test_dvs_explorer_dict_conditions_and_bad_input():
         widgets.dvs_explorer(frames, t, threshold=0.3)
     with pytest.raises(ValueError, match="light"):
         widgets.dvs_explorer({"light": frames}, t, light="dark")
+
+
+# ----------------------------------------------------------------------------- the explorers' numbers, from the library
+
+
+def test_explorer_settings_are_pure_and_check_their_arguments():
+    """The widgets' argument checks live in the views: the same errors without any widget."""
+    frames, t = _moving_edge()
+    s = D.explorer_settings(frames, t, window_ms=2.5, start={"pos_thres": 0.3})
+    assert sorted(s["conditions"]) == ["dark", "light"] and s["window_us"] == 2500
+    assert s["start"] == {**D.DVS_DEFAULTS, "pos_thres": 0.3} and s["seed"] == 0
+    with pytest.raises(ValueError, match="^seed"):
+        D.explorer_settings(frames, t, seed=-1)
+    with pytest.raises(ValueError, match="^window_ms"):
+        D.explorer_settings(frames, t, window_ms=float("nan"))
+    ev = _stream()
+    w = V.window_explorer_settings(ev, (10, 12), window_ms=3.0)
+    assert w["t_end_us"] == int(ev["t"][-1]) + 1 and w["sensor_size"] == (10, 12) and w["ev"] is ev
+    with pytest.raises(ValueError, match="^sensor_size"):
+        V.window_explorer_settings(ev, "10x12")
+
+
+def test_dvs_explorer_events_are_what_it_reports_and_counts():
+    frames, t = _moving_edge(T=31)
+    app = widgets.dvs_explorer(frames, t)
+    ev = app.events
+    assert np.array_equal(ev, D.dvs_events(D.light_and_dark(frames), t, app.params, light="light"))
+    assert _n_events(app.report.value) == len(ev) > 0
+    app.threshold.value = 0.6
+    assert _n_events(app.report.value) == len(app.events) < len(ev)
+
+
+def test_event_window_explorer_n_events_is_the_window_count():
+    ev = _stream()
+    app = widgets.event_window_explorer(ev, (10, 12), window_ms=10.0)
+    for t_end in (app.t_end.min, 20_000, 30_000, app.t_end.max):
+        app.t_end.value = t_end
+        t0, t1 = V.window_bounds(app.t_end.value, app.window_us)
+        assert app.n_events == _n_events(app.report.value) == np.count_nonzero((ev["t"] >= t0) & (ev["t"] < t1))

@@ -283,7 +283,7 @@ def test_filters_view_fades_the_modalities_a_unit_does_not_use():
     assert img.dtype == np.uint8
     # the grids side by side: depth tiles 4 px wide, colour 4 (RGB), normals 4 (RGB); 3 columns + 4 borders
     grid_w = 3 * 4 + 4
-    top = V._LABEL_H + 2 + 1
+    top = V._title_height(V.FILTER_TITLE_SCALE) + 2 + 1
     def tile(grid, unit):  # noqa: E306
         x0 = grid * (grid_w + 8) + 1 + unit * 5
         return img[top:top + 4, x0:x0 + 4].astype(int)
@@ -487,12 +487,16 @@ def test_final_view_draws_prediction_and_gts(scene):
 
 
 def test_heatmap_strip_crops_each_angle_to_the_segment(scene):
-    """The box spans x 30..89, y 28..51; padded by 10 px: 80 x 44 px panels, 3 of them, 4 px apart."""
+    """The box spans x 30..89, y 28..51; padded by 10 px: 80 x 44 px crops, magnified 200 // 80 = 2 times,
+    each under its title strip, 3 panels 4 px apart."""
     mask = scene["objects"][0]["mask"]
     score = lambda g: np.sin(g[:, 4]) ** 2  # noqa: E731
     strip = V.heatmap_strip(score, scene, mask, angles_deg=(0, 45, 90), step_px=4, crop_px=10)
-    assert strip.shape == (44, 3 * 80 + 2 * 4, 3)
-    panels = [strip[:, k * 84:k * 84 + 80] for k in range(3)]
+    title = V._title_height(V.CAPTION_SCALE) + 2
+    assert strip.shape == (title + 88, 3 * 160 + 2 * 4, 3)
+    panels = [strip[title:, k * 164:k * 164 + 160] for k in range(3)]
     assert not np.array_equal(panels[0], panels[2])
+    assert np.array_equal(panels[0][::2, ::2], panels[0][1::2, 1::2])  # pixels repeated, not resampled
     full = V.heatmap_strip(score, scene, mask, angles_deg=[90], step_px=4, crop_px=None)
-    assert full.shape == scene["rgb"].shape
+    zoom = max(1, 200 // scene["rgb"].shape[1])
+    assert full.shape == (title + zoom * scene["rgb"].shape[0], zoom * scene["rgb"].shape[1], 3)

@@ -187,3 +187,46 @@ def test_compare_backends_agree_or_say_why(scene):
     assert cmp["angle_deg"] < 0.5 and cmp["offset_m"] < 0.002
     assert cmp["agreement"] > 0.99 and cmp["inlier_iou"] > 0.98
     assert np.array_equal(cmp["numpy"][1], fit_plane_ransac(P, threshold_m=0.01, seed=0)[1])
+
+
+# ----------------------------------------------------------------------------- the explorer's settings and numbers
+
+
+def test_explorer_settings_check_their_arguments(scene):
+    s = rv.explorer_settings(scene, threshold_mm=5.0, iterations=20, seed=3)
+    assert (s["threshold_mm"], s["iterations"], s["seed"], s["sample"]) == (5.0, 20, 3, scene)
+    for kwargs, name in [({"threshold_mm": 0.1}, "threshold_mm"), ({"iterations": 7}, "iterations"),
+                         ({"iterations": True}, "iterations"), ({"seed": -1}, "seed"),
+                         ({"probability": 1.0}, "probability")]:
+        with pytest.raises(ValueError, match=f"^{name}"):
+            rv.explorer_settings(scene, **kwargs)
+    with pytest.raises(ValueError, match="^sample"):
+        rv.explorer_settings({"rgb": scene["rgb"]})
+
+
+def test_ransac_explorer_fit_is_the_report_in_numbers(scene):
+    from course_lib import widgets
+
+    app = widgets.ransac_explorer(scene)
+    for threshold, iterations in [(10.0, 1000), (3.0, 1000), (20.0, 1)]:
+        app.threshold.value, app.iterations.value = threshold, iterations
+        fit = app.fit
+        assert fit["threshold_m"] == pytest.approx(threshold / 1000)
+        assert int(_span(app.report.value, "n-inliers").split()[0]) == fit["n_inliers"]
+        assert _span(app.report.value, "iterations").startswith(f"{fit['iterations']} ")
+        again = rv.fit_table_plane(scene, **app.settings)
+        assert np.array_equal(fit["plane"], again["plane"]) and np.array_equal(fit["inliers"], again["inliers"])
+
+
+def test_open3d_quietly_turns_off_the_web_visualizer_before_the_import():
+    """Run in a fresh interpreter: Open3D reads the variable when it is first imported."""
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "OPEN3D_DISABLE_WEB_VISUALIZER"}
+    code = ("import os; from course_lib.views.ransac import open3d_quietly; p = open3d_quietly(); "
+            "print(os.environ['OPEN3D_DISABLE_WEB_VISUALIZER'], p is None or isinstance(p, str))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["true", "True"]

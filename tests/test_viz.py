@@ -275,3 +275,41 @@ def test_show_returns_figure_with_titles():
         plt.close(fig)
     with pytest.raises(ValueError, match="titles"):
         viz.show([_blank()], titles=["a", "b"])
+
+
+# ----------------------------------------------------------------------------- labels and the display gain
+
+
+def test_put_label_outline_follows_the_letters():
+    """The dark outline surrounds the white letters from the first to the last, one pixel wide: its extent is
+    the letters' extent +- 2 px.  (The old outline, a thicker stroke of the same text, did not line up with the
+    thin letters: on grey it showed as dark ghost glyphs beside them, only over the last letters.)"""
+    img = np.full((30, 400, 3), 128, np.uint8)
+    viz.put_label(img, "mmmmmmmmmm 0.8306", (5, 20), scale=0.35)
+    white = np.nonzero(np.any(img > 150, axis=(0, 2)))[0]
+    dark = np.nonzero(np.any(img < 40, axis=(0, 2)))[0]
+    assert white.size and dark.size
+    assert abs(int(dark.min()) - int(white.min())) <= 2 and abs(int(dark.max()) - int(white.max())) <= 2
+
+
+def test_put_label_default_is_at_least_eleven_pixels_tall():
+    """In-image text of at least ~11 px: from the top of the 'l' to the tail of the 'p' (the white letters)."""
+    img = np.zeros((40, 120, 3), np.uint8)
+    viz.put_label(img, "plate 0.83", (5, 30))
+    rows = np.nonzero(np.any(img > 100, axis=(1, 2)))[0]
+    assert rows.max() - rows.min() + 1 >= 11
+
+
+def test_display_gain_brightens_dark_images_only_and_says_by_how_much():
+    dark = np.zeros((10, 10, 3), np.uint8)
+    dark[:5] = 20
+    dark[5:] = 40
+    out, gain = viz.display_gain(dark)
+    assert gain == pytest.approx(5.0) and out[0, 0, 0] == 100 and out[9, 9, 0] == 200
+    assert dark.max() == 40  # the input is left alone
+    lit = np.full((4, 4, 3), 230, np.uint8)
+    out, gain = viz.display_gain(lit)
+    assert gain == 1.0 and np.array_equal(out, lit)
+    black = np.zeros((4, 4), np.uint8)
+    out, gain = viz.display_gain(black, max_gain=3.0)
+    assert gain == 3.0 and out.shape == (4, 4, 3) and not out.any()

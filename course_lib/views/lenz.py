@@ -65,6 +65,7 @@ __all__ = [
     "heatmap_strip",
     "HEATMAP_ANGLES_DEG",
     "heatmap_explorer_settings",
+    "segment_classes",
     "whitening_explorer_settings",
     "is_detector",
     "search_setting",
@@ -82,6 +83,9 @@ ELITE_COLOR = (255, 255, 255)
 MEAN_COLOR = (255, 0, 255)
 
 _LABEL_H = 16  # pixels of header above a tile grid
+#: The font scale of :func:`filters_view`'s grid titles: the grids are wide and shown shrunk, so the
+#: letters are drawn about 17 px tall to stay readable at the size a notebook shows them.
+FILTER_TITLE_SCALE = 0.7
 _ROW_LABEL_W = 78  # pixels of row labels left of it
 
 
@@ -153,20 +157,55 @@ def _stack_rows(*imgs, pad: int = 4) -> np.ndarray:
     return out
 
 
-def _title(img: np.ndarray, text: str) -> np.ndarray:
-    """``img`` with a white strip of text above it."""
-    strip = np.full((_LABEL_H + 2, img.shape[1], 3), 255, np.uint8)
-    _label(strip, text, (2, _LABEL_H - 3))
+def _title_height(scale: float) -> int:
+    """The height of :func:`_title`'s text strip (less its 2-pixel margin) for a font scale."""
+    (_, th), base = cv2.getTextSize("Ag", cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
+    return max(_LABEL_H, th + base + 5)
+
+
+def _title(img: np.ndarray, text: str, scale: float = 0.4) -> np.ndarray:
+    """``img`` with a white strip of text above it (``scale``: the font scale; the strip fits the text)."""
+    _, base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
+    height = _title_height(scale)
+    strip = np.full((height + 2, img.shape[1], 3), 255, np.uint8)
+    _label(strip, text, (2, height - base - 1), scale)
     return _stack_rows(strip, img, pad=0)
 
 
-def _caption(img: np.ndarray, text: str) -> np.ndarray:
-    """``img`` with white text on a darkened band along its top."""
+#: The font scale of the captions drawn on scene images (letters about 12 px tall).
+CAPTION_SCALE = 0.5
+
+
+def _wrap(text: str, width_px: int, scale: float) -> list[str]:
+    """``text`` broken at spaces into lines at most ``width_px`` wide (a word longer than that gets its own line)."""
+    lines, line = [], ""
+    for word in text.split(" "):
+        trial = f"{line} {word}" if line else word
+        if line and cv2.getTextSize(trial, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)[0][0] > width_px:
+            lines.append(line)
+            line = word
+        else:
+            line = trial
+    return lines + [line]
+
+
+def _caption(img: np.ndarray, text: str, scale: float = CAPTION_SCALE) -> np.ndarray:
+    """``img`` with white text on a darkened band along its top, wrapped onto more lines where it is too long.
+
+    The font scale is ``scale`` on images at least 346 px wide (a DAVIS346 frame: letters about 12 px
+    tall), smaller in proportion on narrower ones, so a caption never hides most of a small image.
+    """
     out = img.copy()
-    (tw, th), _ = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, 0.4, 1)
-    band = out[:th + 8, :min(tw + 8, out.shape[1])]
+    scale = scale * min(1.0, out.shape[1] / 346.0)
+    lines = _wrap(text, out.shape[1] - 8, scale)
+    (_, th), base = cv2.getTextSize("Ag", cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
+    step = th + base + 3
+    widest = max(cv2.getTextSize(line, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)[0][0] for line in lines)
+    band = out[:step * len(lines) + 4, :min(widest + 8, out.shape[1])]
     band[...] = (0.35 * band).astype(np.uint8)
-    cv2.putText(out, text, (4, th + 3), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA)
+    for k, line in enumerate(lines):
+        cv2.putText(out, line, (4, th + 3 + k * step), cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), 1,
+                    cv2.LINE_AA)
     return out
 
 
@@ -531,7 +570,7 @@ def filters_view(ae, modality_names: Sequence[str] | None = None, *, size: int |
             q, k = divmod(j, ncols)
             grid[1 + q * (th + 1):1 + q * (th + 1) + th, 1 + k * (tw + 1):1 + k * (tw + 1) + tw] = t
         used = int(usage[:n_show, r].sum())
-        grids.append(_title(grid, f"{name}: used by {used}/{n_show}"))
+        grids.append(_title(grid, f"{name}: used by {used}/{n_show}", FILTER_TITLE_SCALE))
     return viz.side_by_side(*grids, pad=8)
 
 
@@ -758,7 +797,9 @@ def heatmap_strip(detector, sample: dict, segment, angles_deg=(0, 45, 90, 135), 
 
     Arguments as :func:`heatmap_view`, with ``angles_deg`` (degrees) for
     the angle.  crop_px: each map is cropped to the segment's bounding box
-    padded by this many pixels (None: the whole image).  For a detector the
+    padded by this many pixels (None: the whole image), and a crop narrower
+    than 100 px magnified (pixels repeated ``200 // width`` times); each is
+    titled above.  For a detector the
     sample's channels are computed once for all the angles.
     Returns (H', W', 3) uint8.
     """
@@ -775,12 +816,35 @@ def heatmap_strip(detector, sample: dict, segment, angles_deg=(0, 45, 90, 135), 
     else:
         y0, y1 = max(int(ys.min()) - crop_px, 0), min(int(ys.max()) + crop_px + 1, shape[0])
         x0, x1 = max(int(xs.min()) - crop_px, 0), min(int(xs.max()) + crop_px + 1, shape[1])
+    zoom = max(1, 200 // max(x1 - x0, 1))  # small crops magnified (pixels repeated), so the titles stay legible
     panels = []
     for a in angles:
         img, cand = _heatmap_image(detector, sample, segment, a, w, h, step_px, net, channels, alpha)
         best = f", best {cand[:, 5].max():.2f}" if len(cand) else ", nothing fits"
-        panels.append(_caption(img[y0:y1, x0:x1], f"{a:g} deg{best}"))
+        panels.append(_title(_zoom(img[y0:y1, x0:x1], zoom), f"{a:g} deg{best}", CAPTION_SCALE))
     return viz.side_by_side(*panels, pad=4)
+
+
+def segment_classes(segments, sample: dict) -> list[str | None]:
+    """The class of the sample's object under each segment, read from the data: a list, one per segment.
+
+    segments: ``Segment`` objects or (H, W) masks.  sample: a sample dict;
+    its ``objects`` (dicts with ``mask`` and ``class``) name the segments:
+    each gets the class of the object its mask overlaps most, None when it
+    overlaps none (or the sample has no objects).  This is how notebook 05
+    says what a segment is, instead of naming it in the text.
+
+    >>> m = np.zeros((4, 4), bool); m[:2] = True
+    >>> segment_classes([m, ~m], {"objects": [{"mask": m, "class": "tape"}]})
+    ['tape', None]
+    """
+    objects = (sample.get("objects") or []) if isinstance(sample, dict) else []
+    names = []
+    for seg in segments:
+        mask = np.asarray(getattr(seg, "mask", seg), bool)
+        overlap = [int(np.count_nonzero(mask & np.asarray(o["mask"], bool))) for o in objects]
+        names.append(str(objects[int(np.argmax(overlap))]["class"]) if overlap and max(overlap) > 0 else None)
+    return names
 
 
 #: The heat-map explorer's angles: Lenz's 0, 15, ..., 165 degrees.
@@ -800,7 +864,8 @@ def heatmap_explorer_settings(detector, sample: dict, segment_index: int = 0, se
     detector's smallest jaw size) as :func:`course_lib.widgets.heatmap_explorer`.
 
     Returns a dict: ``segments`` (the non-empty ones), ``labels`` (one
-    line per segment: its number, verdict and size), ``segment_index``,
+    line per segment: its number, the class of the object under it from
+    :func:`segment_classes`, its verdict and size), ``segment_index``,
     ``theta_deg``, ``widths`` (the openings offered), ``w``, ``h`` and
     ``channels`` (the detector's channels of the sample, None for a score
     function).
@@ -837,9 +902,10 @@ def heatmap_explorer_settings(detector, sample: dict, segment_index: int = 0, se
     else:
         raise ValueError(f"w: expected 'all' or one of the widths {widths}, got {w!r}")
     labels = []
-    for i, seg in enumerate(segments):
+    for i, (seg, name) in enumerate(zip(segments, segment_classes(segments, sample))):
         verdict = "" if not hasattr(seg, "graspable") else (" (graspable)" if seg.graspable else " (not graspable)")
-        labels.append(f"segment {i}{verdict}, {int(np.count_nonzero(getattr(seg, 'mask', seg)))} px")
+        what = "" if name is None else f": {name}"
+        labels.append(f"segment {i}{what}{verdict}, {int(np.count_nonzero(getattr(seg, 'mask', seg)))} px")
     return {"segments": list(segments), "labels": labels, "segment_index": segment_index, "theta_deg": int(theta_deg),
             "widths": widths, "w": w, "h": h, "channels": detector.channels(sample) if detects else None}
 

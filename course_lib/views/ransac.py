@@ -20,7 +20,8 @@ working:
 * :func:`draw_point_cloud` draws the cloud in 3-D with the plane and grasp
   approach arrows (matplotlib; Open3D's viewer needs a window);
 * :func:`compare_backends` puts the numpy fit beside Open3D's
-  ``segment_plane`` on the same points.
+  ``segment_plane`` on the same points (:func:`open3d_quietly` first keeps
+  Open3D's start-up lines out of the notebook).
 
 Planes are ``[a, b, c, d]`` with a unit normal (a, b, c) and ``a X + b Y + c
 Z + d = 0`` on the plane, the normal turned toward the camera (d > 0 for a
@@ -52,6 +53,7 @@ __all__ = [
     "segmentation_view",
     "draw_point_cloud",
     "compare_backends",
+    "open3d_quietly",
 ]
 
 #: best plane so far only, and of both.
@@ -546,6 +548,31 @@ def draw_point_cloud(points, colors=None, ax=None, plane=None, poses=None, arrow
 
 
 # ----------------------------------------------------------------------------- numpy against Open3D
+
+
+def open3d_quietly() -> str | None:
+    """Make Open3D quiet in a notebook, then say why it cannot be used (one line), or None when it can.
+
+    Open3D prints "Jupyter environment detected. Enabling Open3D
+    WebVisualizer." and INFO lines when it is first imported in a notebook,
+    and logs at INFO level after.  This sets ``OPEN3D_DISABLE_WEB_VISUALIZER``
+    (unless the user set it) before the first import, and the log level to
+    warnings and errors only.  Returns :func:`course_lib.optional.open3d_problem`.
+    """
+    import os
+    import sys
+
+    from course_lib.optional import open3d_problem
+
+    if "open3d" not in sys.modules:
+        os.environ.setdefault("OPEN3D_DISABLE_WEB_VISUALIZER", "true")
+    problem = open3d_problem()
+    if problem is None:
+        import open3d
+
+        open3d.utility.set_verbosity_level(open3d.utility.VerbosityLevel.Warning)
+    return problem
+
 
 
 def compare_backends(points, threshold_m: float = 0.01, iterations: int = 1000, seed: int = 0,
