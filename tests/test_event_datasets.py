@@ -231,7 +231,7 @@ def test_build_resumes_sequences_and_grows_or_shrinks_them(tmp_path):
     assert png0.read_bytes() == b"marked"
     assert (seqs / "seq_0001" / "events.txt").read_bytes() == events1 and (seqs / "seq_0001" / "meta.json").is_file()
     assert (root / "manifest.json").read_bytes() == manifest
-    assert not (tmp_path / ".r.partial").exists() and not (root / ".staging").exists()
+    assert not (tmp_path / ".r.partial").exists()
 
     sy.build(root, 1, seed=1, sequences=3, progress=False)
     assert png0.read_bytes() == b"marked" and len(_manifest(root)["sequences"]) == 3

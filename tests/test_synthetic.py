@@ -522,6 +522,16 @@ def test_overwrite_of_a_grasplab_build_leaves_the_users_files_alone(tmp_path):
     assert _manifest(root)["seed"] == 4 and _manifest(root)["status"] == "complete"
 
 
+def test_a_foreign_folder_where_build_stages_its_files_is_left_alone(tmp_path):
+    """build stages in ``.<name>.partial`` beside out_dir and removes it at the end: never a user's folder."""
+    theirs = tmp_path / ".set.partial"
+    theirs.mkdir()
+    (theirs / "draft.txt").write_text("mine")
+    with pytest.raises(ValueError, match="set.partial"):
+        sy.build(tmp_path / "set", 1, progress=False)
+    assert (theirs / "draft.txt").read_text() == "mine" and not (tmp_path / "set").exists()
+
+
 def test_a_malformed_grasplab_manifest_is_refused_and_nothing_is_deleted(tmp_path):
     root = sy.build(tmp_path / "s", 1, seed=0, progress=False)
     doc = _manifest(root)
@@ -604,7 +614,7 @@ def test_an_interrupted_build_is_marked_incomplete_and_resumes_byte_identically(
     cut = tmp_path / "cut"
     doc = _manifest(cut)
     assert doc["status"] == "incomplete" and not manifest.is_complete(doc)
-    assert not (cut / "00" / "pcd0002meta.json").exists() and not (cut / builder.STAGING).exists()
+    assert not (cut / "00" / "pcd0002meta.json").exists() and not builder.staging_folder(cut).exists()
     monkeypatch.setattr(builder, "render_scene", real)
     sy.build(cut, 4, seed=2, progress=False)
     assert manifest.is_complete(_manifest(cut))

@@ -18,9 +18,11 @@ The build never deletes or replaces a file it did not write: in a previous
 build's folder it touches only the scene files ``NN/pcdXXXX*`` and the
 sequence files that build's manifest lists; a user's own files beside them
 stay as they are.  Every scene and sequence is written to a staging folder
-inside out_dir (``.staging``) and moved into place with its meta.json last,
-so an interrupted build leaves no half-written scene that looks done, and
-rerunning the same build resumes it and gives byte-identical files.
+beside out_dir (``.<name>.partial``, marked as the build's own by a
+``.grasplab-staging`` file; a folder of that name without it is refused)
+and moved into place with its meta.json last, so an interrupted build
+leaves no half-written scene that looks done, and rerunning the same build
+resumes it and gives byte-identical files.
 """
 
 from __future__ import annotations
@@ -51,7 +53,7 @@ SEQUENCE_EMULATOR = "davis346"  # the DVSEmulator preset of build's sequences
 # of any two sets never meet, and a full-size request is some hours of rendering, not years.
 MAX_SCENES = 100_000
 MAX_SEQUENCES = 10_000
-STAGING = ".staging"  # inside out_dir: scenes and sequences are written here, then moved into place
+STAGING_MARK = ".grasplab-staging"  # the file that marks a staging folder (beside out_dir) as the build's own
 
 _SCENE_FILES = ("r.png", "d.tiff", "cpos.txt", "cneg.txt", "mask.png", "meta.json")
 _CORNELL_KEYS = ("rgb", "depth", "K", "grasps", "neg_grasps", "objects", "meta")
@@ -149,7 +151,24 @@ def _plan(out: Path, n: int, size_name: str, seed: int, sequences: int | None, o
         raise ValueError(
             f"sequences: {out} holds {len(prev_seqs)} sequences from a previous build and {n_seq} were asked for; "
             f"pass overwrite=True to remove sequences {n_seq}..{len(prev_seqs) - 1}, or sequences=None to keep them")
+    staging = staging_folder(out)
+    if staging.exists() and not (staging / STAGING_MARK).is_file():
+        raise ValueError(f"out_dir: the build stages its files in {staging}, which exists and was not made by a "
+                         "GraspLab build (it has no .grasplab-staging file); remove or rename it, or choose another "
+                         "out_dir")
     return _Plan(previous, same, prev_seqs, n_seq)
+
+
+def staging_folder(out: Path) -> Path:
+    """The folder beside ``out`` where build writes each scene and sequence before moving it in."""
+    return out.parent / f".{out.name}.partial"
+
+
+def _fresh_staging(staging: Path) -> None:
+    """Empty the staging folder (the build's own, see ``_plan``) and mark it as the build's."""
+    shutil.rmtree(staging, ignore_errors=True)
+    staging.mkdir(parents=True)
+    (staging / STAGING_MARK).write_text("a GraspLab build writes here; it is removed when the build ends\n")
 
 
 # --------------------------------------------------------------------------
@@ -262,7 +281,7 @@ def _write_scene(out: Path, staging: Path, entry: dict) -> None:
     sample = {k: sample[k] for k in _CORNELL_KEYS} | {"meta": {
         **sample["meta"], "grasp_ids": sample["grasp_ids"], "neg_grasp_ids": sample["neg_grasp_ids"],
         "neg_kinds": sample["neg_kinds"], "build_index": i}}
-    shutil.rmtree(staging, ignore_errors=True)
+    _fresh_staging(staging)
     staged = cornell.save_sample(staging, i, sample)
     _scene_paths(out, i)[-1].unlink(missing_ok=True)  # a scene with an old meta.json would look done half-way
     _move_in(sorted(staged.values(), key=lambda p: Path(p).name.endswith("meta.json")), staging, out)
@@ -290,7 +309,7 @@ def _write_sequence(out: Path, staging: Path, entry: dict, previous: dict | None
                               emulator=entry["emulator"], shadows=entry["shadows"])
     meta = {**q["meta"], "build_index": entry["index"], "build_entry": entry,
             "n_events": int(len(q["events"])), "classes": [o["class"] for o in q["objects_per_frame"][0]]}
-    shutil.rmtree(staging, ignore_errors=True)
+    _fresh_staging(staging)
     staged = staging / entry["path"]
     neurograsp.save_sequence(staged, q["rgb_frames"], q["rgb_t_us"], q["labels"], q["events"], meta=meta,
                              depth=q["depth"], K=q["K"], sensor_size=q["sensor_size"])
@@ -366,7 +385,7 @@ def build(out_dir, size, seed: int = 0, overwrite: bool = False, resume: bool = 
     seq_entries = _sequence_entries(seed, plan.n_seq, size_name)
     manifest = _new_manifest(n, size_name, seed, _scene_entries(seed, n), seq_entries)
     write_manifest(out, manifest)
-    staging = out / STAGING
+    staging = staging_folder(out)
     previous = {e["path"]: e for e in plan.prev_seqs[:plan.n_seq]}
     try:
         _write_scenes(out, staging, manifest["scenes"], resume and plan.same, progress, f"synthetic {size_name}")
