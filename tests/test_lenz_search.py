@@ -13,21 +13,19 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from course_lib.grasp import normalize_angle, to_corners
+from course_lib.lenz.closed_loop import angle_mean_std, closed_loop_search, geometry_seeds
 from course_lib.lenz.search import (
     DEFAULT_ANGLES_DEG,
     SearchResult,
-    angle_mean_std,
     cascade_search,
-    closed_loop_search,
-    neighbourhood_vote,
     exhaustive_search,
-    geometry_seeds,
     grasp_size_grid,
     lenz_step_px,
     mask_fraction,
     sliding_window_candidates,
     valid_candidates,
 )
+from course_lib.lenz.vote import neighbourhood_vote
 from course_lib.metrics import angle_diff
 from course_lib.segmentation import Segment
 
