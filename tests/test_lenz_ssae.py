@@ -12,17 +12,12 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from course_lib.lenz.filters import filter_grid, first_layer_filters, modality_usage
+from course_lib.lenz.scorer import GraspScorer, fine_tune, scorer_from_state, scorer_state
 from course_lib.lenz.ssae import (
     SIZES,
-    GraspScorer,
     SparseAutoencoder,
-    filter_grid,
-    fine_tune,
-    first_layer_filters,
-    modality_usage,
     pretrain_stack,
-    scorer_from_state,
-    scorer_state,
     smoothed_l1,
     soft_max,
     structured_penalty,

@@ -1,20 +1,27 @@
-"""Lenz's stacked sparse autoencoder and the grasp scorer fine-tuned from it.
+"""Lenz's stacked sparse autoencoder: one layer, its objective, and greedy pre-training.
 
 Lenz, Lee & Saxena (IJRR 2015) score a candidate grasp rectangle with a small
 two-layer network.  The layers are first pre-trained, one at a time and
 without labels, as sparse autoencoders on whitened grasp patches; then a
 logistic unit is put on top and the whole network is fine-tuned on
-graspable / not-graspable labels.  This module is that network:
+graspable / not-graspable labels.  This module is the unsupervised part:
 
 * :class:`SparseAutoencoder`: one layer.  Sigmoid hidden units
   ``h = sigmoid(x W^T + b)``, tied weights (the decoder is ``W^T``, the same
   parameter), and a reconstruction ``x_hat = h W`` (linear, layer 1: whitened
   inputs are real numbers) or ``sigmoid(h W + c)`` (layer 2: its inputs are
   layer-1 codes in (0, 1)).
+* the penalties of its objective (:func:`smoothed_l1`, :func:`soft_max`,
+  :func:`structured_penalty`, Lenz's eq. (9)), as pure functions;
 * :func:`pretrain_stack`: greedy layer-wise pre-training.
-* :class:`GraspScorer` and :func:`fine_tune`: the supervised network.
-* :func:`first_layer_filters`, :func:`filter_grid`, :func:`modality_usage`:
-  what the first layer learned, per modality.
+
+The supervised network (``GraspScorer``, ``fine_tune``, its checkpoint
+state) is ``course_lib.lenz.scorer``; what the first layer learned
+(``first_layer_filters``, ``filter_grid``, ``modality_usage``) is
+``course_lib.lenz.filters``.  Both stay importable from here.
+
+This module is longer than 500 lines because the objective's derivation
+(below) is the part of Lenz's paper a student reads here, beside the code.
 
 Inputs follow the patch contract of ``course_lib.lenz.patches`` /
 ``whitening``: ``X`` (N, D) float32 whitened features, D = C*size*size in
@@ -77,6 +84,7 @@ the free parameter is one filter per unit per modality.
 >>> stack = pretrain_stack(X, V, groups, sizes=(6, 4), epochs=2, progress=False)
 >>> [ae.n_hidden for ae in stack]
 [6, 4]
+>>> from course_lib.lenz.scorer import GraspScorer
 >>> scorer = GraspScorer(stack)
 >>> p = scorer.score(X[:3])
 >>> p.shape, bool(((p > 0) & (p < 1)).all())
@@ -85,7 +93,6 @@ the free parameter is one filter per unit per modality.
 
 from __future__ import annotations
 
-import copy
 import math
 from typing import Sequence
 
@@ -93,7 +100,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from course_lib.train import History, fit
+from course_lib.train import FitConfig, fit
 
 __all__ = [
     "SIZES",
@@ -102,21 +109,30 @@ __all__ = [
     "structured_penalty",
     "SparseAutoencoder",
     "pretrain_stack",
-    "GraspScorer",
-    "fine_tune",
-    "scorer_state",
-    "scorer_from_state",
-    "first_layer_filters",
-    "filter_grid",
-    "modality_usage",
+    "check_groups",
+    "check_features",
+    "check_visibility",
 ]
+
+# moved (issue 9): the supervised scorer to course_lib.lenz.scorer, the filter views to
+# course_lib.lenz.filters; still importable from here
+_MOVED = {
+    "GraspScorer": "scorer", "fine_tune": "scorer", "scorer_state": "scorer", "scorer_from_state": "scorer",
+    "first_layer_filters": "filters", "filter_grid": "filters", "modality_usage": "filters",
+}
+
+
+def __getattr__(name: str):
+    if name in _MOVED:
+        import importlib
+
+        return getattr(importlib.import_module(f"course_lib.lenz.{_MOVED[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 #: Hidden-layer sizes of Lenz's two networks: the small one scores every
 #: candidate, the large one re-scores the best few.
 SIZES = {"small": (50, 50), "large": (200, 200)}
 
-_STATE_KIND = "GraspScorer"
-_STATE_VERSION = 1
 
 
 # --------------------------------------------------------------------------
@@ -303,7 +319,7 @@ class SparseAutoencoder(nn.Module):
         self.share_filters = bool(share_filters)
         self.patch_size = None if patch_size is None else int(patch_size)
 
-        g = None if groups is None else _check_groups(groups, self.n_in, "groups")
+        g = None if groups is None else check_groups(groups, self.n_in, "groups")
         self.register_buffer("groups", None if g is None else torch.from_numpy(g), persistent=False)
         n_mod = 1 if g is None else int(np.unique(g).size)
         if modality_names is not None:
@@ -421,7 +437,7 @@ class SparseAutoencoder(nn.Module):
 # --------------------------------------------------------------------------
 
 
-def _check_groups(groups, d: int, name: str) -> np.ndarray:
+def check_groups(groups, d: int, name: str) -> np.ndarray:
     g = np.asarray(groups)
     if g.shape != (d,):
         raise ValueError(f"{name}: expected shape ({d},), got {g.shape}")
@@ -430,7 +446,7 @@ def _check_groups(groups, d: int, name: str) -> np.ndarray:
     return g.astype(np.int64)
 
 
-def _check_x(X, name: str = "X") -> torch.Tensor:
+def check_features(X, name: str = "X") -> torch.Tensor:
     x = torch.as_tensor(X)
     if x.ndim != 2 or x.shape[0] == 0 or x.shape[1] == 0:
         raise ValueError(f"{name}: expected an (N, D) array with N, D >= 1, got shape {tuple(x.shape)}")
@@ -443,7 +459,7 @@ def _check_x(X, name: str = "X") -> torch.Tensor:
     return x
 
 
-def _check_v(V, shape, name: str = "V") -> torch.Tensor | None:
+def check_visibility(V, shape, name: str = "V") -> torch.Tensor | None:
     if V is None:
         return None
     v = torch.as_tensor(V)
@@ -536,10 +552,10 @@ def pretrain_stack(
     >>> stack[0].weight.shape
     torch.Size([4, 8])
     """
-    x = _check_x(X)
-    v = _check_v(V, x.shape)
+    x = check_features(X)
+    v = check_visibility(V, x.shape)
     if groups is not None:
-        _check_groups(groups, x.shape[1], "groups")
+        check_groups(groups, x.shape[1], "groups")
     sizes = [int(s) for s in sizes]
     if not sizes or min(sizes) < 1:
         raise ValueError(f"sizes: expected one or more hidden sizes >= 1, got {sizes}")
@@ -566,341 +582,11 @@ def pretrain_stack(
         )
         data = (inputs, v) if (first and v is not None) else (inputs,)
         layer_lr = lr if lr is not None else (1.0 if optimizer == "lbfgs" else 0.05 * _init_range(ae))
-        ae.history = fit(ae, loss, data, epochs, optimizer=optimizer, lr=layer_lr, batch_size=bs,
-                         seed=_layer_seed(seed, 100 + layer), progress=progress,
-                         desc=f"pre-train layer {layer + 1}/{len(sizes)}")
+        ae.history = fit(ae, loss, data, FitConfig(epochs=epochs, optimizer=optimizer, lr=layer_lr, batch_size=bs,
+                                                   seed=_layer_seed(seed, 100 + layer), progress=progress,
+                                                   desc=f"pre-train layer {layer + 1}/{len(sizes)}"))
         ae.eval()
         with torch.no_grad():
             inputs = ae.encode(inputs.masked_fill(~v, 0.0) if (first and v is not None) else inputs)
         stack.append(ae)
     return stack
-
-
-# --------------------------------------------------------------------------
-# the supervised scorer
-# --------------------------------------------------------------------------
-
-
-class GraspScorer(nn.Module):
-    """The encoders of a pre-trained stack plus one logistic unit.
-
-    layers: the autoencoders from :func:`pretrain_stack` (copied, so the
-        stack itself is not changed by fine-tuning).
-    forward(X): (N, D) float32 (masked inputs already zero) -> (N,) logits.
-    The logistic unit (``out``) starts at zero weight and bias, so an
-    untrained scorer says 0.5 everywhere.
-
-    >>> stack = [SparseAutoencoder(6, 3, seed=0), SparseAutoencoder(3, 2, decoder="sigmoid", seed=1)]
-    >>> GraspScorer(stack)(torch.zeros(4, 6)).shape
-    torch.Size([4])
-    """
-
-    def __init__(self, layers: Sequence[SparseAutoencoder]):
-        super().__init__()
-        layers = list(layers)
-        if not layers or not all(isinstance(l, SparseAutoencoder) for l in layers):
-            raise ValueError("layers: expected a non-empty list of SparseAutoencoder")
-        for i in range(1, len(layers)):
-            if layers[i].n_in != layers[i - 1].n_hidden:
-                raise ValueError(f"layers: layer {i} takes {layers[i].n_in} inputs, layer {i - 1} gives {layers[i - 1].n_hidden}")
-        self.layers = nn.ModuleList(copy.deepcopy(l) for l in layers)
-        self.out = nn.Linear(layers[-1].n_hidden, 1)
-        nn.init.zeros_(self.out.weight)
-        nn.init.zeros_(self.out.bias)
-
-    @property
-    def n_in(self) -> int:
-        return self.layers[0].n_in
-
-    def features(self, x: torch.Tensor) -> torch.Tensor:
-        """(N, D) -> (N, H_last) top-layer activations."""
-        for layer in self.layers:
-            x = layer.encode(x)
-        return x
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """(N, D) -> (N,) logits of 'graspable'."""
-        return self.out(self.features(x)).squeeze(1)
-
-    def score(self, X, batch_size: int = 4096) -> np.ndarray:
-        """(N, D) whitened patches (numpy or tensor) -> (N,) float64 probabilities of 'graspable'.
-
-        Computed in eval mode without gradients, ``batch_size`` rows at a time.
-        """
-        x = _check_x(X)
-        if x.shape[1] != self.n_in:
-            raise ValueError(f"X: expected {self.n_in} features per row, got {x.shape[1]}")
-        was = self.training
-        self.eval()
-        device = self.out.weight.device
-        try:
-            with torch.no_grad():
-                logits = torch.cat([self(x[i:i + batch_size].to(device)).cpu()
-                                    for i in range(0, x.shape[0], batch_size)])
-        finally:
-            self.train(was)
-        # the sigmoid in float64: strictly inside (0, 1) for |logit| < 36 (float32 reaches 1.0 at 17)
-        return torch.sigmoid(logits.double()).numpy()
-
-
-def fine_tune(
-    scorer: GraspScorer,
-    X,
-    y,
-    V=None,
-    *,
-    epochs: int = 30,
-    seed: int = 0,
-    penalties: bool = True,
-    optimizer: str = "adam",
-    lr: float | None = None,
-    batch_size: int | None = 64,
-    val: tuple | None = None,
-    label_smoothing: float = 0.0,
-    checkpoint=None,
-    resume: bool = False,
-    overwrite: bool = False,
-    progress: bool = True,
-) -> History:
-    """Supervised fine-tuning of the whole scorer on labelled patches, in place.
-
-    X: (N, D) float32 whitened patches; y: (N,) labels, 1 = graspable, 0 = not
-    (bool, int or float 0/1); V: (N, D) bool visibility (masked inputs are
-    zeroed) or None.
-    Loss: mean binary cross-entropy of the logistic output, plus (with
-    ``penalties=True``) each layer's weight penalties as pre-trained: the L1
-    weight decay and, for a layer pre-trained with ``structured=True``, the
-    structured penalty of eq. (9), scaled as in pre-training.
-    label_smoothing: the targets become ``y * (1 - e) + e / 2`` for this e
-    in [0, 1) (0: the labels as given), so that the outputs stop short of
-    0 and 1.
-    optimizer: ``'adam'`` (default: lr 1e-3, minibatches of ``batch_size``)
-    or ``'lbfgs'`` (full batch, lr 1).  On the tiny set's 611 training
-    patches (24 x 24, Lenz's 7 channels) the defaults of :func:`pretrain_stack`
-    and of this function reach about 98% training and 88% held-out accuracy
-    in about ten seconds on 2 cores.  val: optional ``(X_val, y_val)``; its loss and accuracy go into
-    ``History.val`` every epoch.  checkpoint/resume/overwrite: as in
-    :func:`course_lib.train.fit`.
-
-    Returns the :class:`~course_lib.train.History`; ``scorer`` ends in eval mode.
-    """
-    if not isinstance(scorer, GraspScorer):
-        raise ValueError(f"scorer: expected a GraspScorer, got {type(scorer).__name__}")
-    x = _check_x(X)
-    if x.shape[1] != scorer.n_in:
-        raise ValueError(f"X: expected {scorer.n_in} features per row, got {x.shape[1]}")
-    t = _check_labels(y, x.shape[0], "y")
-    v = _check_v(V, x.shape)
-    if v is not None:
-        x = x.masked_fill(~v, 0.0)
-    if optimizer not in ("adam", "lbfgs"):
-        raise ValueError(f"optimizer: expected 'adam' or 'lbfgs', got {optimizer!r}")
-    if lr is None:
-        lr = 1e-3 if optimizer == "adam" else 1.0
-    bs = None if optimizer == "lbfgs" else batch_size
-
-    smooth = float(label_smoothing)
-    if not (0.0 <= smooth < 1.0):
-        raise ValueError(f"label_smoothing: expected a number in [0, 1), got {label_smoothing!r}")
-
-    def loss(model, batch):
-        xb, yb = batch
-        target = yb * (1.0 - smooth) + 0.5 * smooth if smooth else yb
-        terms = {"bce": nn.functional.binary_cross_entropy_with_logits(model(xb), target)}
-        if penalties:
-            for layer in model.layers:
-                for k, val_ in layer.weight_terms().items():
-                    terms[k] = terms.get(k, 0.0) + val_
-        terms["loss"] = sum(terms.values())
-        return terms
-
-    val_data = metric = None
-    if val is not None:
-        if not isinstance(val, (tuple, list)) or len(val) != 2:
-            raise ValueError("val: expected (X_val, y_val)")
-        xv = _check_x(val[0], "val[0]")
-        if xv.shape[1] != scorer.n_in:
-            raise ValueError(f"val[0]: expected {scorer.n_in} features per row, got {xv.shape[1]}")
-        val_data = (xv, _check_labels(val[1], xv.shape[0], "val[1]"))
-
-        def metric(model, vd):
-            return {"accuracy": float(((model(vd[0]) > 0).float() == vd[1]).float().mean())}
-
-    hist = fit(scorer, loss, (x, t), epochs, optimizer=optimizer, lr=lr, batch_size=bs, seed=seed,
-               checkpoint=checkpoint, resume=resume, overwrite=overwrite, progress=progress,
-               desc="fine-tune", val_data=val_data, metric_fn=metric,
-               extra=None if checkpoint is None else {"scorer": _architecture(scorer)})
-    scorer.eval()
-    return hist
-
-
-def _check_labels(y, n: int, name: str) -> torch.Tensor:
-    a = np.asarray(y.detach().cpu() if isinstance(y, torch.Tensor) else y)
-    if a.shape != (n,):
-        raise ValueError(f"{name}: expected shape ({n},) (one label per row of X), got {a.shape}")
-    if a.dtype == bool:
-        return torch.from_numpy(a.astype(np.float32))
-    if not np.issubdtype(a.dtype, np.number):
-        raise ValueError(f"{name}: expected 0/1 labels, got dtype {a.dtype}")
-    bad = ~np.isin(a, (0, 1))
-    if bad.any():
-        i = int(np.nonzero(bad)[0][0])
-        raise ValueError(f"{name}: labels must be 0 or 1; {name}[{i}] = {a[i]!r}")
-    return torch.from_numpy(a.astype(np.float32))
-
-
-# --------------------------------------------------------------------------
-# state
-# --------------------------------------------------------------------------
-
-
-def _architecture(scorer: GraspScorer) -> dict:
-    return {"layers": [layer.config() for layer in scorer.layers]}
-
-
-def scorer_state(scorer: GraspScorer) -> dict:
-    """A dict of plain values and tensors that :func:`scorer_from_state` rebuilds from.
-
-    ``{'kind': 'GraspScorer', 'version': 1, 'layers': [config, ...],
-    'state_dict': {...}}``: safe for ``torch.save`` and
-    ``torch.load(weights_only=True)``.
-    """
-    if not isinstance(scorer, GraspScorer):
-        raise ValueError(f"scorer: expected a GraspScorer, got {type(scorer).__name__}")
-    return {"kind": _STATE_KIND, "version": _STATE_VERSION, **_architecture(scorer),
-            "state_dict": {k: v.detach().cpu().clone() for k, v in scorer.state_dict().items()}}
-
-
-def scorer_from_state(state: dict) -> GraspScorer:
-    """Rebuild a :class:`GraspScorer` (in eval mode) from :func:`scorer_state`'s dict.
-
-    >>> s = GraspScorer([SparseAutoencoder(4, 2, seed=0)])
-    >>> s2 = scorer_from_state(scorer_state(s))
-    >>> bool(torch.equal(s2.layers[0].weight, s.layers[0].weight))
-    True
-    """
-    if not isinstance(state, dict) or state.get("kind") != _STATE_KIND:
-        raise ValueError("state: not a GraspScorer state (expected the dict of scorer_state)")
-    if state.get("version") != _STATE_VERSION:
-        raise ValueError(f"state: version {state.get('version')!r}, this code reads version {_STATE_VERSION}")
-    layers = [SparseAutoencoder(**dict(cfg)) for cfg in state["layers"]]
-    scorer = GraspScorer(layers)
-    scorer.load_state_dict(state["state_dict"])
-    return scorer.eval()
-
-
-# --------------------------------------------------------------------------
-# what the first layer learned
-# --------------------------------------------------------------------------
-
-
-def _first_layer(ae) -> SparseAutoencoder:
-    if isinstance(ae, GraspScorer):
-        return ae.layers[0]
-    if isinstance(ae, (list, tuple)) and ae and isinstance(ae[0], SparseAutoencoder):
-        return ae[0]
-    if not isinstance(ae, SparseAutoencoder):
-        raise ValueError(f"ae: expected a SparseAutoencoder, a stack or a GraspScorer, got {type(ae).__name__}")
-    return ae
-
-
-def first_layer_filters(ae, size: int | None = None, modality_names: Sequence[str] | None = None) -> dict:
-    """The first-layer weights as images, one array per modality.
-
-    ae: a :class:`SparseAutoencoder` (or a stack / :class:`GraspScorer`:
-    its first layer).  size: the patch side, D must be C*size*size (default:
-    the layer's ``patch_size``, which :func:`pretrain_stack` records).
-    modality_names: keys for the modalities in increasing group order
-    (default: the layer's own names, else the group ids as ints).
-    Returns ``{modality: (H, C_r, size, size) float32}``, the filters of the
-    C_r channels of modality r, in channel order.
-
-    >>> ae = SparseAutoencoder(2 * 9, 4, groups=[0] * 9 + [1] * 9, seed=0)
-    >>> {k: v.shape for k, v in first_layer_filters(ae, 3, ["depth", "colour"]).items()}
-    {'depth': (4, 1, 3, 3), 'colour': (4, 1, 3, 3)}
-    """
-    ae = _first_layer(ae)
-    if size is None:
-        if ae.patch_size is None:
-            raise ValueError("size: the layer does not know its patch size; pass size")
-        size = ae.patch_size
-    size = int(size)
-    s2 = size * size
-    if size < 1 or ae.n_in % s2:
-        raise ValueError(f"size: D = {ae.n_in} is not a whole number of {size}x{size} channels")
-    n_ch = ae.n_in // s2
-    w = ae.weight.detach().cpu().numpy().astype(np.float32).reshape(ae.n_hidden, n_ch, size, size)
-    if ae.groups is None:
-        ch_group = np.zeros(n_ch, dtype=np.int64)
-    else:
-        g = ae.groups.cpu().numpy().reshape(n_ch, s2)
-        if not (g == g[:, :1]).all():
-            raise ValueError(f"size: with size={size} some channel mixes modalities (is size right?)")
-        ch_group = g[:, 0]
-    modalities = np.unique(ch_group)
-    names = modality_names if modality_names is not None else ae.modality_names
-    if names is not None and len(names) != modalities.size:
-        raise ValueError(f"modality_names: {len(names)} names for {modalities.size} modalities")
-    keys = [int(r) for r in modalities] if names is None else list(names)
-    return {key: w[:, ch_group == r] for key, r in zip(keys, modalities)}
-
-
-def filter_grid(filters: np.ndarray, *, ncols: int | None = None, pad: int = 1, zoom: int = 4) -> np.ndarray:
-    """Tile filters into one RGB image, mid-grey = 0.
-
-    filters: (H, C, s, s) from :func:`first_layer_filters`.  A 3-channel
-    filter is drawn in colour (its channels as R, G, B), any other as its C
-    channels side by side in grey.  Each filter is scaled by its own largest
-    magnitude to 0..255 around 128.  ncols: filters per row (default about
-    sqrt(H)); pad: pixels of white between tiles; zoom: nearest-neighbour
-    magnification.
-    Returns (rows, cols, 3) uint8.
-
-    >>> filter_grid(np.zeros((6, 1, 5, 5)), ncols=3, pad=1, zoom=1).shape
-    (13, 19, 3)
-    """
-    f = np.asarray(filters, dtype=np.float64)
-    if f.ndim != 4 or f.shape[0] == 0:
-        raise ValueError(f"filters: expected (H, C, s, s) with H >= 1, got shape {f.shape}")
-    n, c, sh, sw = f.shape
-    scale = np.abs(f).reshape(n, -1).max(axis=1)
-    scale[scale == 0] = 1.0
-    img = 128 + 127 * f / scale[:, None, None, None]
-    if c == 3:
-        tiles = img.transpose(0, 2, 3, 1)  # (n, s, s, 3)
-    else:
-        tiles = np.repeat(img.transpose(0, 2, 1, 3).reshape(n, sh, c * sw)[..., None], 3, axis=3)
-    if zoom > 1:
-        tiles = tiles.repeat(zoom, axis=1).repeat(zoom, axis=2)
-    th, tw = tiles.shape[1:3]
-    ncols = max(1, int(math.ceil(math.sqrt(n))) if ncols is None else int(ncols))
-    nrows = -(-n // ncols)
-    out = np.full((nrows * (th + pad) + pad, ncols * (tw + pad) + pad, 3), 255.0)
-    for i in range(n):  # a loop over filters, not pixels
-        r, q = divmod(i, ncols)
-        y0, x0 = pad + r * (th + pad), pad + q * (tw + pad)
-        out[y0:y0 + th, x0:x0 + tw] = tiles[i]
-    return np.clip(np.rint(out), 0, 255).astype(np.uint8)
-
-
-def modality_usage(ae, threshold: float = 0.25) -> np.ndarray:
-    """Which modalities each first-layer unit uses: (H, R) bool.
-
-    Unit j uses modality r when its largest weight magnitude into r is at
-    least ``threshold`` times its largest weight magnitude overall.  Columns
-    are the modalities in increasing group order.
-    ``modality_usage(ae).sum(1).mean()`` is the average number of modalities
-    per unit.
-
-    >>> ae = SparseAutoencoder(4, 1, groups=[0, 0, 1, 1])
-    >>> with torch.no_grad():
-    ...     _ = ae.weight_param.copy_(torch.tensor([[1.0, 0.0, 0.1, 0.0]]))
-    >>> modality_usage(ae)
-    array([[ True, False]])
-    """
-    ae = _first_layer(ae)
-    w = np.abs(ae.weight.detach().cpu().numpy())
-    g = np.zeros(ae.n_in, dtype=np.int64) if ae.groups is None else ae.groups.cpu().numpy()
-    per_mod = np.stack([w[:, g == r].max(axis=1) for r in np.unique(g)], axis=1)  # (H, R)
-    top = per_mod.max(axis=1, keepdims=True)
-    return per_mod >= threshold * np.where(top > 0, top, np.inf)
