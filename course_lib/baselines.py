@@ -101,11 +101,25 @@ class MaskCentreBaseline:
 
     @classmethod
     def from_checkpoint(cls, path) -> "MaskCentreBaseline":
-        """Load a checkpoint written by :meth:`save` (``torch.load(weights_only=True)``)."""
+        """Load a checkpoint written by :meth:`save` (``course_lib.train.read_state``: weights_only, integrity
+        and finiteness checked); ValueError naming the file for anything else, a missing or non-numeric
+        value, or a size that is not positive."""
         from course_lib.train import read_state
 
         path = Path(path)
         state = read_state(path)
         if not isinstance(state, dict) or state.get("kind") != "MaskCentreBaseline":
             raise ValueError(f"{path}: not a MaskCentreBaseline checkpoint")
-        return cls(state["w"], state["h"], state["theta"])
+        missing = [k for k in ("w", "h", "theta") if k not in state]
+        if missing:
+            raise ValueError(f"{path}: missing key(s) {missing}")
+        values = {}
+        for k in ("w", "h", "theta"):
+            v = state[k]
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ValueError(f"{path}: {k}: expected a number, got {type(v).__name__}")
+            values[k] = float(v)
+        try:
+            return cls(values["w"], values["h"], values["theta"])
+        except ValueError as err:
+            raise ValueError(f"{path}: {err}") from None

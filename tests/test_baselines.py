@@ -83,3 +83,37 @@ def test_checkpoint_round_trip(tmp_path):
     b.save(path, overwrite=True)
     with pytest.raises(FileNotFoundError):
         MaskCentreBaseline.from_checkpoint(tmp_path / "missing.pt")
+
+
+class _Evil:
+    def __reduce__(self):
+        import os
+
+        return (os.system, ("echo pwned",))
+
+
+def test_checkpoint_refuses_pickles_damage_and_bad_values(tmp_path):
+    import torch
+
+    evil = tmp_path / "evil.pt"
+    torch.save({"kind": "MaskCentreBaseline", "w": 1.0, "h": 1.0, "theta": _Evil()}, evil)
+    with pytest.raises(ValueError, match="evil.pt: .*refused") as err:
+        MaskCentreBaseline.from_checkpoint(evil)
+    assert "weights_only=False" not in str(err.value)
+    for name, state in [("nan", {"w": float("nan"), "h": 1.0, "theta": 0.0}), ("word", {"w": "8", "h": 1.0, "theta": 0.0}),
+                        ("negative", {"w": -8.0, "h": 1.0, "theta": 0.0}), ("missing", {"w": 8.0})]:
+        path = tmp_path / f"{name}.pt"
+        torch.save({"kind": "MaskCentreBaseline", **state}, path)
+        with pytest.raises(ValueError, match=f"{name}.pt"):
+            MaskCentreBaseline.from_checkpoint(path)
+    good = MaskCentreBaseline(8.0, 3.0).save(tmp_path / "good.pt")
+    raw = bytearray(good.read_bytes())
+    raw[len(raw) // 3] ^= 0x5A
+    flipped = tmp_path / "flipped.pt"
+    flipped.write_bytes(bytes(raw))
+    try:
+        back = MaskCentreBaseline.from_checkpoint(flipped)
+    except ValueError as e:
+        assert "flipped.pt" in str(e)
+    else:  # a byte zip and torch both ignore (alignment padding): the same values
+        assert (back.w, back.h) == (8.0, 3.0)

@@ -12,17 +12,12 @@ import pytest
 import torch
 
 from course_lib.datasets import load
-from course_lib.lenz.detector import (
-    DEFAULT_CHECKPOINT,
-    LenzDetector,
-    evaluate_detector,
-    split_scenes,
-    synthetic_object_ids,
-    train_lenz,
-    training_rectangles,
-    unlabelled_rectangles,
-)
-from course_lib.lenz.search import lenz_step_px, mask_fraction, neighbourhood_vote
+from course_lib.lenz.detector import DEFAULT_CHECKPOINT, LenzDetector
+from course_lib.lenz.evaluation import evaluate_detector
+from course_lib.lenz.rectangles import training_rectangles, unlabelled_rectangles
+from course_lib.lenz.search import lenz_step_px, mask_fraction
+from course_lib.lenz.training import split_scenes, synthetic_object_ids, train_lenz
+from course_lib.lenz.vote import neighbourhood_vote
 from course_lib.metrics import grasp_correct
 
 TINY_TRAIN = dict(size=12, small_sizes=(8, 8), large_sizes=(8, 8), pretrain_epochs=1, finetune_epochs=2,
@@ -283,3 +278,136 @@ def test_split_is_object_wise_and_complete(tiny):
     seen = {o for i in parts["train"] for o in ids[i]}
     assert not seen & {o for i in parts["test"] for o in ids[i]}
     assert len(parts["val"]) > 0 and len(parts["test"]) > 0
+
+
+# --------------------------------------------------------------------------
+# the module layout (issue 9): old paths keep working
+
+
+def test_moved_names_are_the_same_objects_at_their_old_paths():
+    import importlib
+
+    from course_lib import lenz
+
+    moved = {
+        "detector": {"train_lenz": "training", "split_scenes": "training", "synthetic_object_ids": "training",
+                     "training_rectangles": "rectangles", "unlabelled_rectangles": "rectangles",
+                     "evaluate_detector": "evaluation"},
+        "search": {"closed_loop_search": "closed_loop", "angle_mean_std": "closed_loop",
+                   "geometry_seeds": "closed_loop", "neighbourhood_vote": "vote"},
+        "ssae": {"GraspScorer": "scorer", "fine_tune": "scorer", "scorer_state": "scorer",
+                 "scorer_from_state": "scorer", "first_layer_filters": "filters", "filter_grid": "filters",
+                 "modality_usage": "filters"},
+    }
+    for old, names in moved.items():
+        old_mod = importlib.import_module(f"course_lib.lenz.{old}")
+        for name, new in names.items():
+            obj = getattr(importlib.import_module(f"course_lib.lenz.{new}"), name)
+            assert getattr(old_mod, name) is obj and getattr(lenz, name) is obj, (old, name)
+    with pytest.raises(AttributeError):
+        importlib.import_module("course_lib.lenz.detector").no_such_name
+
+
+# --------------------------------------------------------------------------
+# the training stages
+
+
+def test_pretraining_patches_are_notebook_05s_recipe(tiny):
+    """What cell nb05-03 computed by hand: one rng over the samples in order, labelled then unlabelled."""
+    from course_lib.lenz.patches import extract_patches, lenz_channels
+    from course_lib.lenz.training import pretraining_patches
+
+    samples = [tiny[i] for i in (0, 2, 5)]
+    rng = np.random.default_rng(4)
+    P, M = [], []
+    for s in samples:
+        rects = np.concatenate([training_rectangles(s, 8, rng)[0], unlabelled_rectangles(s, 16, rng)])
+        channels, valid = lenz_channels(s["rgb"], s["depth"], s["K"])
+        patches, masks = extract_patches(channels, rects, size=24, valid=valid)
+        P.append(patches)
+        M.append(masks)
+    got_p, got_m = pretraining_patches(samples, seed=4)
+    assert np.array_equal(got_p, np.concatenate(P)) and np.array_equal(got_m, np.concatenate(M))
+    small_p, _ = pretraining_patches(samples[:1], size=12, n_labelled=2, n_unlabelled=3, seed=4)
+    assert small_p.shape[1:] == (7, 12, 12) and len(small_p) < len(P[0])
+    with pytest.raises(ValueError, match="samples"):
+        pretraining_patches([])
+
+
+def test_the_stages_called_in_order_are_train_lenz(tiny):
+    """train_lenz is its stages: calling them by hand gives the same weights."""
+    from course_lib.lenz import training as T
+    from course_lib.lenz.scorer import GraspScorer
+    from course_lib.lenz.whitening import whiten
+
+    kw = dict(TINY_TRAIN, hard_negative_rounds=0, finetune_epochs=1)
+    det = train_lenz(tiny[:2], seed=2, **kw)
+    recipe = T.LenzRecipe(**{k: v for k, v in kw.items() if k in T.LenzRecipe.__dataclass_fields__}, seed=2)
+    search = T.fit_size_grid(tiny[:2])
+    patch_set = T.build_patch_sets(tiny[:2], recipe, search["widths_px"], search["heights_px"])
+    stats, pool = T.fit_pretraining_whitening(patch_set, recipe)
+    X, V = whiten(patch_set.patches, patch_set.masks, stats, mask_scaling=True)
+    stacks = T.pretrain_networks(X[pool], V[pool], stats, recipe)
+    nets = {k: GraspScorer(v) for k, v in stacks.items()}
+    lab = patch_set.labels >= 0
+    T.fine_tune_networks(nets, X[lab], patch_set.labels[lab], V[lab], recipe, epochs=1, seed_key=(4,))
+    for net in ("small", "large"):
+        for a, b in zip(getattr(det, net).state_dict().values(), nets[net].state_dict().values()):
+            assert torch.equal(a, b)
+    assert np.array_equal(det.whitening.feature_mean, stats.feature_mean)
+
+
+# --------------------------------------------------------------------------
+# damaged and mismatched checkpoints
+
+
+def _saved_with(tmp_path, detector, name, change):
+    state = detector.state()
+    change(state)
+    path = tmp_path / name
+    torch.save(state, path)  # no content hash, as in older files: the checks below must still hold
+    return path
+
+
+def test_a_mismatched_checkpoint_names_the_file_and_the_part(detector, tmp_path):
+    def wrong_shape(st):
+        st["small"]["state_dict"]["layers.0.weight_param"] = torch.zeros(3, 3)
+
+    def wrong_width(st):
+        st["large"]["layers"][1]["n_hidden"] = 9
+
+    def unknown_setting(st):
+        st["small"]["layers"][0]["dropout"] = 0.5
+
+    def short_mean(st):
+        st["whitening"]["feature_mean"] = st["whitening"]["feature_mean"][:10]
+
+    def bad_search(st):
+        st["search"]["top_k"] = "all"
+
+    def nan_weight(st):
+        st["large"]["state_dict"]["out.weight"][0, 0] = float("nan")
+
+    cases = [(wrong_shape, r"small: state_dict: tensor 'layers.0.weight_param' has shape \(3, 3\)"),
+             (wrong_width, r"large: state_dict: tensor 'layers.1.weight_param' has shape"),
+             (unknown_setting, r"small: layers\[0\]: bad layer config"),
+             (short_mean, r"whitening: feature_mean"),
+             (bad_search, r"search\['top_k'\]"),
+             (nan_weight, r"tensor 'large.state_dict.out.weight' holds NaN")]
+    for i, (change, what) in enumerate(cases):
+        path = _saved_with(tmp_path, detector, f"case{i}.pt", change)
+        with pytest.raises(ValueError, match=f"case{i}.pt: .*{what}") as err:
+            LenzDetector.from_checkpoint(path)
+        assert "size mismatch" not in str(err.value)
+
+
+def test_the_shipped_checkpoint_with_64_flipped_bytes_does_not_load(tmp_path):
+    """The issue's case: 64 flipped bytes in lenz.pt loaded and predicted with weights of 1.5e29."""
+    raw = bytearray(DEFAULT_CHECKPOINT.read_bytes())
+    rng = np.random.default_rng(0)
+    for i in rng.choice(np.arange(len(raw) // 4, len(raw) // 2), 64, replace=False):  # inside the weights
+        raw[int(i)] ^= 0xFF
+    path = tmp_path / "flipped.pt"
+    path.write_bytes(bytes(raw))
+    with pytest.raises(ValueError, match="flipped.pt: damaged"):
+        LenzDetector.from_checkpoint(path)

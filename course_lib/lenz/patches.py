@@ -67,6 +67,7 @@ import numbers
 import cv2
 import numpy as np
 
+from course_lib.checks import check_depth, check_float, check_int, check_K, check_rgb
 from course_lib.grasp import as_grasps
 
 __all__ = [
@@ -76,7 +77,9 @@ __all__ = [
     "modality_names",
     "lenz_channels",
     "wang_channels",
+    "sample_channels",
     "extract_patches",
+    "RGB_TO_YUV",
     "default_normal_channels",
     "default_depth_channel",
 ]
@@ -98,6 +101,8 @@ _WY = np.array([0.299, 0.587, 0.114])
 _RGB_TO_YUV = np.stack(
     [_WY, 0.436 / (1 - 0.114) * (np.array([0.0, 0.0, 1.0]) - _WY), 0.615 / (1 - 0.299) * (np.array([1.0, 0, 0]) - _WY)]
 ).astype(np.float32)
+#: The (3, 3) BT.601 RGB -> YUV matrix the Lenz channels use (rows Y, U, V; RGB on 0..1).
+RGB_TO_YUV = _RGB_TO_YUV
 
 # a patch pixel is inside the rectangle, and valid, when at least this fraction of it is
 MASK_THRESHOLD = 0.75
@@ -159,23 +164,18 @@ def default_depth_channel(kind: str) -> int:
 
 def _check_images(rgb, depth, K, normals):
     """Validated (rgb as float32 0..1, depth float32 with 0 missing, normals (H,W,3) or None)."""
-    from course_lib.segmentation.geometry import _check_K, _check_depth
-
     rgb_arr = np.asarray(rgb)
-    if rgb_arr.ndim != 3 or rgb_arr.shape[2] != 3:
-        raise ValueError(f"rgb: expected an (H, W, 3) image, got shape {rgb_arr.shape}")
     if rgb_arr.dtype == np.uint8:
-        rgb01 = rgb_arr.astype(np.float32) / np.float32(255.0)
-    elif np.issubdtype(rgb_arr.dtype, np.floating):
+        rgb01 = check_rgb(rgb_arr).astype(np.float32) / np.float32(255.0)
+    elif np.issubdtype(rgb_arr.dtype, np.floating) and rgb_arr.ndim == 3 and rgb_arr.shape[2] == 3:
         rgb01 = rgb_arr.astype(np.float32)
         if not np.all(np.isfinite(rgb01)) or rgb01.min(initial=0.0) < 0 or rgb01.max(initial=0.0) > 1:
             raise ValueError("rgb: a float image must hold finite values in [0, 1] (or pass uint8 0..255)")
     else:
-        raise ValueError(f"rgb: expected uint8 (0..255) or float (0..1), got dtype {rgb_arr.dtype}")
-    z = _check_depth(depth)
-    if z.shape != rgb_arr.shape[:2]:
-        raise ValueError(f"depth: shape {z.shape} does not match rgb's {rgb_arr.shape[:2]}")
-    _check_K(K)
+        raise ValueError(f"rgb: expected an (H, W, 3) uint8 (0..255) or float (0..1) image, "
+                         f"got shape {rgb_arr.shape} dtype {rgb_arr.dtype}")
+    z = check_depth(depth, shape=rgb_arr.shape[:2])
+    check_K(K)
     if normals is not None:
         normals = np.asarray(normals, dtype=np.float32)
         if normals.shape != rgb_arr.shape[:2] + (3,):
@@ -195,9 +195,10 @@ def _normals_or_compute(normals, depth, K, z):
 def lenz_channels(rgb, depth, K, normals=None) -> tuple[np.ndarray, np.ndarray]:
     """Lenz's 7 input channels of an RGB-D image, with their validity.
 
-    rgb: (H, W, 3) uint8 (or float on 0..1).  depth: (H, W) metres, 0.0 (or
-    NaN, negative) missing.  K: 3x3 intrinsics.  normals: (H, W, 3) unit
-    normals, NaN unknown; None computes ``surface_normals(depth, K)``.
+    rgb: (H, W, 3) uint8 (or float on 0..1).  depth: (H, W) metres, 0.0
+    missing (``course_lib.checks.check_depth``: NaN, inf, negative or
+    beyond 10 m raise ValueError).  K: 3x3 intrinsics.  normals: (H, W, 3)
+    unit normals, NaN unknown; None computes ``surface_normals(depth, K)``.
 
     Returns ``(channels, valid)``: (H, W, 7) float32 ``[depth, Y, U, V, Nx,
     Ny, Nz]`` (depth in metres; YUV by BT.601 on a 0..1 scale: Y in [0, 1],
@@ -254,6 +255,21 @@ def wang_channels(rgb, depth, K, normals=None) -> tuple[np.ndarray, np.ndarray]:
         axis=-1,
     )
     return np.ascontiguousarray(channels), valid
+
+
+def sample_channels(sample: dict, kind: str = "lenz") -> tuple[np.ndarray, np.ndarray]:
+    """The channel stack of a sample dict: ``lenz_channels`` or ``wang_channels`` of its rgb, depth and K.
+
+    sample: a dict with ``rgb``, ``depth`` and ``K`` (ValueError naming the
+    missing key).  kind: 'lenz' or 'wang'.  Returns ``(channels, valid)``.
+    """
+    fn = lenz_channels if _check_kind(kind) == "lenz" else wang_channels
+    if not isinstance(sample, dict):
+        raise ValueError(f"sample: expected a sample dict with rgb, depth and K, got {type(sample).__name__}")
+    for key in ("rgb", "depth", "K"):
+        if key not in sample:
+            raise ValueError(f"sample: has no {key!r} (the channels need rgb, depth and K)")
+    return fn(sample["rgb"], sample["depth"], sample["K"])
 
 
 # --------------------------------------------------------------------------
@@ -414,32 +430,64 @@ def extract_patches(
     >>> P[0, 0, :, 0].tolist()   # opening upward: the step now runs top (x < 14.5) to bottom
     [0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0]
     """
+    ch = _check_channels(channels)
+    g = as_grasps(grasps, "grasps")[:, :5]
+    if np.any(g[:, 2] <= 0) or np.any(g[:, 3] <= 0):
+        raise ValueError("grasps: every rectangle needs w > 0 and h > 0")
+    size = _check_size(size)
+    check_int(batch, "batch", low=1)
+    ok = _validity(ch, valid)
+    if outlier_sigma is not None:
+        outlier_sigma = check_float(outlier_sigma, "outlier_sigma")
+        if outlier_sigma <= 0:
+            raise ValueError(f"outlier_sigma: expected a positive number or None, got {outlier_sigma!r}")
+    normals, dch, derived = _channel_roles(kind, ch.shape[2], normal_channels, depth_channel, outlier_sigma)
+
+    n, n_ch = g.shape[0], ch.shape[2]
+    patches = np.zeros((n, n_ch, size, size), np.float32)
+    masks = np.zeros((n, n_ch, size, size), bool)
+    if n == 0:
+        return patches, masks
+    src, plane_of = _source_stack(ch, ok)
+    scale = np.maximum(g[:, 2], g[:, 3]) / size  # image px per patch px
+    level = _antialias_level(scale) if antialias else np.zeros(n, np.int64)
+    pyramid = _pyramid(src, level)
+    # one pyramid level after the other (its copy stays in cache), in small batches (so does each
+    # step's work: about 2x faster than 1024 at a time)
+    order = np.argsort(level, kind="stable")
+    for start in range(0, n, batch):
+        sl = order[start:start + batch]
+        vals, m = _patch_batch(pyramid, g[sl], scale[sl], level[sl], size, plane_of, normals, dch, derived,
+                               outlier_sigma)
+        patches[sl] = vals
+        masks[sl] = m
+    return patches, masks
+
+
+def _check_channels(channels) -> np.ndarray:
+    """An (H, W, C) numeric channel stack as float32 (no copy when it is already)."""
     ch = np.asarray(channels)
     if ch.ndim != 3 or ch.shape[0] < 1 or ch.shape[1] < 1 or ch.shape[2] < 1:
         raise ValueError(f"channels: expected an (H, W, C) channel stack, got shape {ch.shape}")
     if not (np.issubdtype(ch.dtype, np.floating) or np.issubdtype(ch.dtype, np.integer)):
         raise ValueError(f"channels: expected a numeric array, got dtype {ch.dtype}")
-    h_img, w_img, n_ch = ch.shape
-    g = as_grasps(grasps, "grasps")[:, :5]
-    if np.any(g[:, 2] <= 0) or np.any(g[:, 3] <= 0):
-        raise ValueError("grasps: every rectangle needs w > 0 and h > 0")
-    size = _check_size(size)
-    if isinstance(batch, bool) or not isinstance(batch, numbers.Integral) or batch < 1:
-        raise ValueError(f"batch: expected a positive integer, got {batch!r}")
-    ch = ch.astype(np.float32, copy=False)
+    return ch.astype(np.float32, copy=False)
+
+
+def _validity(ch: np.ndarray, valid) -> np.ndarray:
+    """(H, W, C) bool: ``valid`` (every entry when None) and finite."""
     finite = np.isfinite(ch)
     if valid is None:
-        ok = finite
-    else:
-        ok = np.asarray(valid)
-        if ok.shape != ch.shape or ok.dtype != bool:
-            raise ValueError(f"valid: expected an {ch.shape} bool array, got {ok.dtype} {ok.shape}")
-        ok = ok & finite
-    if outlier_sigma is not None:
-        outlier_sigma = float(outlier_sigma)
-        if not np.isfinite(outlier_sigma) or outlier_sigma <= 0:
-            raise ValueError(f"outlier_sigma: expected a positive number or None, got {outlier_sigma!r}")
+        return finite
+    ok = np.asarray(valid)
+    if ok.shape != ch.shape or ok.dtype != bool:
+        raise ValueError(f"valid: expected an {ch.shape} bool array, got {ok.dtype} {ok.shape}")
+    return ok & finite
 
+
+def _channel_roles(kind, n_ch: int, normal_channels, depth_channel, outlier_sigma):
+    """The normal channels to turn, the depth channel to clean and the channels derived from it
+    (each None when not used), from ``extract_patches``'s arguments."""
     kind_r = _resolve_kind(kind, n_ch)
     if isinstance(normal_channels, str):
         if normal_channels != "auto":
@@ -451,34 +499,19 @@ def extract_patches(
             raise ValueError(f"depth_channel: expected an index, None or 'auto', got {depth_channel!r}")
         depth_channel = _DEPTH[kind_r] if kind_r else None
     dch = _channel_indices(depth_channel, n_ch, "depth_channel", 1)
+    derived = None
     if dch is not None and outlier_sigma is not None:
         derived = _DEPTH_DERIVED[kind_r] if kind_r else dch
         if dch[0] not in derived:
             derived = dch
         derived = np.array(derived, dtype=np.intp)
-    else:
-        derived = None
+    return normals, dch, derived
 
-    n = g.shape[0]
-    patches = np.zeros((n, n_ch, size, size), np.float32)
-    masks = np.zeros((n, n_ch, size, size), bool)
-    if n == 0:
-        return patches, masks
-    src, plane_of = _source_stack(ch, ok)
-    scale = np.maximum(g[:, 2], g[:, 3]) / size  # image px per patch px
-    level = _antialias_level(scale) if antialias else np.zeros(n, np.int64)
-    pyramid = {int(lev): src if lev == 0 else cv2.GaussianBlur(
+
+def _pyramid(src: np.ndarray, level: np.ndarray) -> dict:
+    """{level: the source stack pre-blurred for that anti-aliasing level}, for each level used."""
+    return {int(lev): src if lev == 0 else cv2.GaussianBlur(
         src, (0, 0), _level_sigma(int(lev)), borderType=cv2.BORDER_CONSTANT) for lev in np.unique(level)}
-    # one pyramid level after the other (its copy stays in cache), in small batches (so does each
-    # step's work: about 2x faster than 1024 at a time)
-    order = np.argsort(level, kind="stable")
-    for start in range(0, n, batch):
-        sl = order[start:start + batch]
-        vals, m = _patch_batch(pyramid, g[sl], scale[sl], level[sl], size, plane_of, normals, dch, derived,
-                               outlier_sigma)
-        patches[sl] = vals
-        masks[sl] = m
-    return patches, masks
 
 
 def _source_stack(ch: np.ndarray, ok: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
