@@ -34,7 +34,9 @@ def as_events(ev, name: str = "ev", check_sorted: bool = True) -> np.ndarray:
 
     ev: a 1-D structured array with fields t, x, y, p (any integer types that
     fit).  Raises ValueError naming ``name`` when a field is missing, a value
-    does not fit, p is not +1/-1, or (``check_sorted``) t decreases.
+    does not fit, p is not +1/-1, or (``check_sorted``) t decreases; the
+    last two are the rule of ``course_lib.checks.check_events``, which
+    checks the converted array.
 
     >>> ev = np.array([(0, 1, 2, 1), (5, 3, 4, -1)], dtype=EVENT_DTYPE)
     >>> as_events(ev) is ev
@@ -54,10 +56,11 @@ def as_events(ev, name: str = "ev", check_sorted: bool = True) -> np.ndarray:
         for field in ("t", "x", "y", "p"):
             out[field] = arr[field]
         arr = out
-    if arr.size and not np.all(np.abs(arr["p"]) == 1):
-        raise ValueError(f"{name}['p']: polarities must be +1 or -1")
-    if check_sorted and arr.size > 1:
-        down = np.flatnonzero(np.diff(arr["t"]) < 0)
-        if down.size:
-            raise ValueError(f"{name}: not sorted by t (event {down[0] + 1} is earlier than event {down[0]})")
+    if check_sorted:
+        from course_lib.checks import check_events  # here: checks itself imports EVENT_DTYPE from this module
+
+        return check_events(arr, name)
+    bad = np.flatnonzero(np.abs(arr["p"]) != 1)
+    if bad.size:
+        raise ValueError(f"{name}['p'][{bad[0]}] = {int(arr['p'][bad[0]])}: polarity must be +1 or -1")
     return arr

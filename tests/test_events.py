@@ -14,6 +14,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from course_lib import events as E
+from course_lib.events import encodings as ENC
+from course_lib.events.slicing import INT64_MAX, INT64_MIN
 from course_lib.eventtypes import EVENT_DTYPE
 
 SETTINGS = settings(max_examples=60, deadline=None)
@@ -103,10 +105,15 @@ def test_frequency_encoding_saturates():
 
 
 def test_frequency_encoding_table_is_the_formula():
-    """The 20-entry lookup equals 255 * tanh(n / 2) in float32 for every count, also far past 19."""
-    n = np.array([0, 1, 2, 5, 17, 18, 19, 20, 100, 10**6, 2**40])
-    np.testing.assert_array_equal(E._sigmoid_encoding(n), E._sigmoid(n))
-    np.testing.assert_allclose(E._sigmoid(n), sigma(n), rtol=1e-6)
+    """The 20-entry lookup equals eq. (4) in float32 for every count, also far past 19 (where both are 255.0),
+    and equals 255 * tanh(n / 2), the same function (2 / (1 + e^-n) - 1 = tanh(n / 2))."""
+    n = np.concatenate([np.arange(0, 2000), [10**6, 2**40]])
+    table = ENC._SIGMOID_TABLE[np.minimum(n, ENC._SIGMOID_TABLE.size - 1)]
+    formula = np.array([E.neurograsp_sigmoid(int(k)) for k in n], dtype=np.float32)
+    np.testing.assert_array_equal(table, formula)
+    np.testing.assert_array_equal(table, (255.0 * np.tanh(0.5 * n.astype(np.float64))).astype(np.float32))
+    np.testing.assert_allclose(formula, sigma(n), rtol=1e-6)
+    assert ENC._SIGMOID_TABLE.size == 20 and formula[18] < 255.0 == formula[19]
 
 
 def test_to_uint8():
@@ -265,6 +272,27 @@ def test_frequency_encoding_is_the_formula_of_the_counts(stream, window):
 
 
 @SETTINGS
+@given(streams(), window_strategy())
+def test_frequency_encoding_equals_the_plain_formula_pixel_by_pixel(stream, window):
+    """The table-driven encoding equals frequency_encoding_reference, eq. (4) written plainly, to the last bit."""
+    ev, sensor = stream
+    fast = E.frequency_encoding(ev, sensor, *window)
+    ref = E.frequency_encoding_reference(ev, sensor, *window)
+    assert ref.dtype == fast.dtype == np.float32 and ref.shape == fast.shape == sensor
+    np.testing.assert_array_equal(fast, ref)
+
+
+def test_frequency_encoding_reference_golden_and_busy_pixel():
+    """Counts [[2, 2, 0], [0, 0, 1]] give sigma 194.207, 194.207, 0 / 0, 0, 117.840; 25 events on one pixel give 255."""
+    np.testing.assert_allclose(E.frequency_encoding_reference(GOLDEN, (2, 3)), [[194.207, 194.207, 0.0], [0.0, 0.0, 117.840]],
+                               atol=1e-3)
+    busy = events([(k, 1, 0, 1) for k in range(25)])
+    assert E.frequency_encoding_reference(busy, (1, 2)).tolist() == [[0.0, 255.0]]
+    with pytest.raises(ValueError, match=r"^ev\['x'\]"):
+        E.frequency_encoding_reference(GOLDEN, (2, 2))
+
+
+@SETTINGS
 @given(st.lists(st.integers(0, 30), min_size=1, max_size=12))
 def test_frequency_encoding_is_monotone_and_below_255(counts):
     """One pixel per count: values rise with the count; below 255 up to n = 18 (float32 gives 255.0 from 19)."""
@@ -395,6 +423,128 @@ def test_windows_with_t1_cover_the_interval(stream, t0, length):
     assert np.array_equal(got, in_window(ev, t0, t1))
 
 
+# ---------------------------------------------------------------- the ends of the int64 time range
+
+def _near(base, offsets, xs=None):
+    """Events at base + offsets (sorted), on pixels xs of a 1 x 4 sensor, alternating polarity."""
+    xs = [k % 4 for k in range(len(offsets))] if xs is None else xs
+    return events([(base + o, x, 0, 1 if k % 2 == 0 else -1) for k, (o, x) in enumerate(zip(offsets, xs))])
+
+
+def test_windows_near_the_int64_limits_do_not_wrap():
+    """Windows whose ends pass 2^63 - 1 (or start at -2^63) are exact Python ints; nothing wraps
+    to a negative time, no event is lost or doubled, each window is its half-open slice."""
+    ev = _near(INT64_MAX - 100, [0, 10, 50, 99, 100])  # the last event at 2^63 - 1 itself
+    ws = E.windows(ev, duration_us=30)
+    assert [(w.t0 - (INT64_MAX - 100), w.t1 - (INT64_MAX - 100), len(w.events)) for w in ws] == [
+        (0, 30, 2), (30, 60, 1), (60, 90, 0), (90, 120, 2)]
+    assert ws[-1].t1 == INT64_MAX + 20 and isinstance(ws[-1].t1, int)
+    assert np.array_equal(np.concatenate([w.events for w in ws]), ev)
+    ws = E.windows(ev, duration_us=2**62, overlap_us=2**62 - 7)  # stride 7 near the top, huge ends
+    assert all(w.t1 - w.t0 == 2**62 for w in ws) and ws[-1].events["t"][-1] == INT64_MAX
+    ws = E.windows(ev, duration_us=40, t0=INT64_MAX - 100, t1=INT64_MAX)  # t1 excludes the event at the limit
+    assert [len(w.events) for w in ws] == [2, 1, 1] and ws[-1].t1 == INT64_MAX
+    low = _near(INT64_MIN, [0, 1, 5, 40])
+    ws = E.windows(low, duration_us=INT64_MAX)  # the longest window: [-2^63, -1)
+    assert [(w.t0, w.t1, len(w.events)) for w in ws] == [(INT64_MIN, -1, 4)]
+    both = events([(INT64_MIN, 0, 0, 1), (INT64_MAX, 1, 0, -1)])  # a span of 2^64 - 1 us
+    ws = E.windows(both, duration_us=INT64_MAX)
+    assert [(w.t0, w.t1, len(w.events)) for w in ws] == [
+        (INT64_MIN, -1, 1), (-1, INT64_MAX - 1, 0), (INT64_MAX - 1, 2**64 - 3, 1)]
+    assert [len(w.events) for w in E.windows(both, count=1)] == [1, 1]
+    assert E.windows(both, count=1)[-1].t1 == 2**63
+
+
+def test_time_surface_near_the_int64_limits():
+    """t_ref - t_last is taken exactly: an event 2^64 - 2 us before t_ref has decayed to 0 (int64
+    subtraction wrapped it to +2 us, i.e. e^(+2/tau), above 1); t_ref = 2^63 - 1 works, and an event
+    at -2^63 itself counts."""
+    both = events([(INT64_MIN + 1, 0, 0, 1), (INT64_MAX - 1, 1, 0, 1)])
+    ts = E.time_surface(both, (1, 3), t_ref=INT64_MAX - 1, tau_us=1000, polarity="merged")
+    assert ts.tolist() == [[0.0, 1.0, 0.0]]
+    ts = E.time_surface(both, (1, 3), t_ref=INT64_MAX, tau_us=1000, polarity="merged")
+    np.testing.assert_allclose(ts, [[0.0, math.exp(-1 / 1000), 0.0]], rtol=1e-6)
+    at_min = events([(INT64_MIN, 2, 0, -1)])
+    ts = E.time_surface(at_min, (1, 3), tau_us=1000)
+    assert ts[1].tolist() == [[0.0, 0.0, 1.0]] and not ts[0].any()
+    ts = E.time_surface(at_min, (1, 3), t_ref=INT64_MIN + 1000, tau_us=1000, polarity="merged")
+    np.testing.assert_allclose(ts, [[0.0, 0.0, math.exp(-1)]], rtol=1e-6)
+    huge_tau = E.time_surface(both, (1, 3), t_ref=INT64_MAX, tau_us=2.0**64, polarity="merged")
+    assert 0.3 < huge_tau[0, 0] < 0.4 and huge_tau[0, 1] == pytest.approx(1.0)  # e^-(2^64 - 2) / 2^64 ~ e^-1
+
+
+def test_voxel_grid_near_the_int64_limits():
+    """t - a is taken exactly: events spanning 2^64 - 1 us from t0 = -2^63 land in the first and last bins
+    (int64 wrap put the last one at a negative time, out of the grid)."""
+    both = events([(INT64_MIN, 0, 0, 1), (0, 1, 0, 1), (INT64_MAX, 2, 0, -1)])
+    v = E.voxel_grid(both, (1, 3), n_bins=3)
+    assert v[:, 0, :].tolist() == [[1, 0, 0], [0, 1, 0], [0, 0, -1]]
+    v = E.voxel_grid(both, (1, 3), n_bins=3, t0=INT64_MIN, t1=INT64_MAX)  # t1 leaves the last event out
+    assert v.sum() == 2 and v[0, 0, 0] == 1 and v[1, 0, 1] == pytest.approx(1.0)
+    top = _near(INT64_MAX - 4, [0, 2, 4])
+    v = E.voxel_grid(top, (1, 4), n_bins=3, t0=INT64_MAX - 4)
+    assert v[:, 0, :3].tolist() == [[1, 0, 0], [0, -1, 0], [0, 0, 1]]
+
+
+@pytest.mark.parametrize("call", [
+    lambda: E.slice_time(GOLDEN, 2**63, None),
+    lambda: E.slice_time(GOLDEN, None, -(2**63) - 1),
+    lambda: E.windows(GOLDEN, duration_us=10, t0=-(2**70)),
+    lambda: E.count_frame(GOLDEN, (2, 3), t1=2**64),
+    lambda: E.time_surface(GOLDEN, (2, 3), t_ref=2**63),
+    lambda: E.voxel_grid(GOLDEN, (2, 3), t0=float(2**64)),
+    lambda: E.windows(GOLDEN, duration_us=2**63),
+])
+def test_times_outside_int64_are_refused(call):
+    """Event times are int64 microseconds: a time argument outside [-2^63, 2^63 - 1] is a clear ValueError
+    naming it (numpy raised OverflowError or compared it as a float)."""
+    with pytest.raises(ValueError, match=r"^(t0|t1|t_ref|duration_us): "):
+        call()
+
+
+def test_too_many_windows_are_refused_at_once():
+    """duration_us=1 over a 20-minute recording asks for 1.2e9 windows (minutes of work and hundreds of GB
+    of Window tuples): a ValueError naming duration_us and MAX_WINDOWS, before anything is made."""
+    long = events([(0, 0, 0, 1), (1_200_000_000, 1, 0, -1)])
+    with pytest.raises(ValueError, match=r"^duration_us = 1 .* 1200000001 windows, more than MAX_WINDOWS = 1,000,000"):
+        E.windows(long, duration_us=1)
+    with pytest.raises(ValueError, match=r"^duration_us = 1 .*MAX_WINDOWS"):
+        E.windows(GOLDEN, duration_us=1, t0=0, t1=10**12)  # empty windows count too
+    with pytest.raises(ValueError, match=r"^duration_us = 10 \(stride 1\)"):
+        E.windows(long, duration_us=10, overlap_us=9)
+    many = np.zeros(E.MAX_WINDOWS + 1, EVENT_DTYPE)
+    many["p"] = 1
+    with pytest.raises(ValueError, match=r"^count = 1 over 1000001 events .*MAX_WINDOWS"):
+        E.windows(many, count=1)
+
+
+def test_the_window_limit_is_inclusive(monkeypatch):
+    """Exactly MAX_WINDOWS windows are made, one more is refused (the limit lowered to 10 for the test)."""
+    from course_lib.events import slicing
+
+    monkeypatch.setattr(slicing, "MAX_WINDOWS", 10)
+    ten = events([(0, 0, 0, 1), (9, 0, 0, 1)])
+    ws = E.windows(ten, duration_us=1)
+    assert len(ws) == 10 and ws[-1].t0 == 9 and len(ws[-1].events) == 1
+    assert len(E.windows(ten, duration_us=1, t0=0, t1=10)) == 10 and len(E.windows(events([(0, 0, 0, 1)] * 10), count=1)) == 10
+    for call in (lambda: E.windows(ten, duration_us=1, t1=11, t0=0), lambda: E.windows(events([(0, 0, 0, 1)] * 11), count=1),
+                 lambda: E.windows(events([(0, 0, 0, 1), (10, 0, 0, 1)]), duration_us=1)):
+        with pytest.raises(ValueError, match=r"11 windows, more than MAX_WINDOWS = 10"):
+            call()
+
+
+@pytest.mark.parametrize("encode", [E.count_frame, E.frequency_encoding, E.frequency_encoding_reference,
+                                    E.time_surface, E.voxel_grid])
+def test_huge_sensors_are_refused_at_once(encode):
+    """A 100,000 x 100,000 sensor would ask for 80 GB a frame: ValueError naming sensor_size and the limit 4096."""
+    with pytest.raises(ValueError, match=r"^sensor_size: .*1\.\.4096"):
+        encode(GOLDEN, (100_000, 100_000))
+    with pytest.raises(ValueError, match=r"^sensor_size"):
+        E.to_tonic_sensor_size((260, 5000))
+    with pytest.raises(ValueError, match=r"^sensor_size"):
+        E.from_tonic_sensor_size((100_000, 260, 2))
+
+
 # ---------------------------------------------------------------- tonic layout
 
 TONIC_LAYOUT = [("x", "<i2"), ("y", "<i2"), ("t", "<i8"), ("p", "|b1")]
@@ -436,7 +586,7 @@ BIG_X = events([(0, 40000, 0, 1)])
     "call, match",
     [
         (lambda: E.check_events(np.zeros(3)), r"^ev: .*structured"),
-        (lambda: E.check_events(np.zeros(3, [("t", "<i8"), ("x", "<u2"), ("y", "<u2")])), r"^ev: missing field\(s\) \['p'\]"),
+        (lambda: E.check_events(np.zeros(3, [("t", "<i8"), ("x", "<u2"), ("y", "<u2")])), r"^ev: expected dtype EVENT_DTYPE"),
         (lambda: E.check_events(np.zeros(3, [("t", "<f8"), ("x", "<u2"), ("y", "<u2"), ("p", "i1")])), r"^ev: expected dtype EVENT_DTYPE"),
         (lambda: E.check_events(np.zeros((2, 2), EVENT_DTYPE)), r"^ev: expected a 1-D"),
         (lambda: E.check_events(UNSORTED, name="stream"), r"^stream: not sorted by t: stream\['t'\]\[2\] = 3"),
@@ -495,22 +645,49 @@ def test_check_events_passes_good_input_through():
 
 
 def test_check_events_finds_errors_past_the_first_chunk():
-    """The checks run chunk by chunk: a fault near the end, or across a chunk border, is still found."""
-    n = 3 * E._CHUNK + 7
+    """The checks and the encodings run chunk by chunk (65536 events): a fault near the end, or across
+    a chunk border, is still found, by every encoding."""
+    chunk = ENC._CHUNK
+    n = 3 * chunk + 7
     ev = random_events(3, n, (10, 10), 10**9)
     bad = ev.copy()
-    bad["t"][E._CHUNK] = bad["t"][E._CHUNK - 1] - 1  # earlier than its predecessor, in the next chunk
-    with pytest.raises(ValueError, match=rf"ev\['t'\]\[{E._CHUNK}\]"):
+    bad["t"][chunk] = bad["t"][chunk - 1] - 1  # earlier than its predecessor, in the next chunk
+    with pytest.raises(ValueError, match=rf"ev\['t'\]\[{chunk}\]"):
         E.check_events(bad)
     bad = ev.copy()
     bad["y"][n - 1] = 10
     with pytest.raises(ValueError, match=rf"ev\['y'\]\[{n - 1}\] = 10"):
         E.check_events(bad, (10, 10))
     bad = ev.copy()
-    bad["p"][2 * E._CHUNK + 1] = 2
-    with pytest.raises(ValueError, match=rf"ev\['p'\]\[{2 * E._CHUNK + 1}\] = 2"):
-        E.count_frame(bad, (10, 10))
+    bad["p"][2 * chunk + 1] = 2
+    for encode in (E.count_frame, E.frequency_encoding, E.time_surface, E.voxel_grid):
+        with pytest.raises(ValueError, match=rf"ev\['p'\]\[{2 * chunk + 1}\] = 2"):
+            encode(bad, (10, 10))
+    # a window that leaves the bad event out still checks the whole stream
+    with pytest.raises(ValueError, match=rf"ev\['p'\]\[{2 * chunk + 1}\]"):
+        E.count_frame(bad, (10, 10), t0=0, t1=int(bad["t"][10]))
     # and the long stream itself passes, with counts equal to a reference
     ref = np.zeros((10, 10), np.int64)
     np.add.at(ref, (ev["y"], ev["x"]), 1)
     assert np.array_equal(E.count_frame(ev, (10, 10), polarity="sum"), ref)
+
+
+def test_as_events_converts_and_checks_by_the_one_rule():
+    """eventtypes.as_events converts other integer layouts to EVENT_DTYPE; the order and polarity rule is
+    checks.check_events', with its message (the first offending event by index)."""
+    from course_lib.checks import check_events
+    from course_lib.eventtypes import as_events
+
+    other = np.array([(0, 1, 2, 1), (5, 3, 4, -1)], dtype=[("t", "<i4"), ("x", "<i8"), ("y", "<i8"), ("p", "<i4")])
+    out = as_events(other)
+    assert out.dtype == EVENT_DTYPE and out.tolist() == [(0, 1, 2, 1), (5, 3, 4, -1)]
+    assert as_events(GOLDEN) is GOLDEN
+    for bad in (UNSORTED, BAD_P):
+        with pytest.raises(ValueError) as rule:
+            check_events(bad, "stream")
+        with pytest.raises(ValueError) as ours:
+            as_events(bad, "stream")
+        assert str(ours.value) == str(rule.value) and str(ours.value).startswith("stream")
+    assert as_events(UNSORTED, check_sorted=False) is UNSORTED
+    with pytest.raises(ValueError, match=r"^ev\['p'\]\[1\] = 0"):
+        as_events(BAD_P, check_sorted=False)
