@@ -9,6 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from build_helpers import assert_same_files, kill_on_call
 
 import course_lib.datasets as datasets
 from course_lib.datasets import cornell, neurograsp
@@ -290,24 +291,15 @@ def test_an_interrupted_sequence_build_resumes_byte_identically(tmp_path, monkey
     from course_lib.datasets.synthetic import builder
 
     whole = sy.build(tmp_path / "whole", 1, seed=1, sequences=2, progress=False)
-    real, calls = builder.render_event_sequence, []
-
-    def dies_on_the_second(*args, **kwargs):
-        calls.append(args)
-        if len(calls) == 2:
-            raise KeyboardInterrupt
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(builder, "render_event_sequence", dies_on_the_second)
+    real = builder.render_event_sequence
+    kill_on_call(monkeypatch, builder, "render_event_sequence", 2)
     cut = tmp_path / "cut"
     with pytest.raises(KeyboardInterrupt):
         sy.build(cut, 1, seed=1, sequences=2, progress=False)
     assert _manifest(cut)["status"] == "incomplete" and not (cut / "sequences" / "seq_0001").exists()
     monkeypatch.setattr(builder, "render_event_sequence", real)
     sy.build(cut, 1, seed=1, sequences=2, progress=False)
-    files = sorted(p.relative_to(whole) for p in whole.rglob("*") if p.is_file())
-    assert files == sorted(p.relative_to(cut) for p in cut.rglob("*") if p.is_file())
-    assert all((whole / f).read_bytes() == (cut / f).read_bytes() for f in files)
+    assert_same_files(whole, cut)
 
 
 @pytest.mark.parametrize("sequences", [99999999999, sy.MAX_SEQUENCES + 1])

@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from build_helpers import assert_same_files, kill_on_call
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -600,15 +601,8 @@ def test_an_interrupted_build_is_marked_incomplete_and_resumes_byte_identically(
     from course_lib.datasets.synthetic import builder, manifest
 
     whole = sy.build(tmp_path / "whole", 4, seed=2, progress=False)
-    real, calls = builder.render_scene, []
-
-    def dies_on_the_third(*args, **kwargs):
-        calls.append(args)
-        if len(calls) == 3:
-            raise KeyboardInterrupt
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(builder, "render_scene", dies_on_the_third)
+    real = builder.render_scene
+    kill_on_call(monkeypatch, builder, "render_scene", 3)
     with pytest.raises(KeyboardInterrupt):
         sy.build(tmp_path / "cut", 4, seed=2, progress=False)
     cut = tmp_path / "cut"
@@ -618,9 +612,7 @@ def test_an_interrupted_build_is_marked_incomplete_and_resumes_byte_identically(
     monkeypatch.setattr(builder, "render_scene", real)
     sy.build(cut, 4, seed=2, progress=False)
     assert manifest.is_complete(_manifest(cut))
-    files = sorted(p.relative_to(whole) for p in whole.rglob("*") if p.is_file())
-    assert files == sorted(p.relative_to(cut) for p in cut.rglob("*") if p.is_file())
-    assert all((whole / f).read_bytes() == (cut / f).read_bytes() for f in files)
+    assert_same_files(whole, cut)
 
 
 def test_named_sizes():
