@@ -33,7 +33,7 @@ def run(quick: bool) -> list[Row]:
     from course_lib.datasets import synthetic as sy
     from course_lib.optional import open3d_problem
     from course_lib.segmentation import fit_plane_ransac, segment_objects
-    from course_lib.segmentation.objects import _plane_sample
+    from course_lib.segmentation.heights import plane_sample
 
     n_scenes = 3 if quick else 10
     repeat = 2 if quick else 3
@@ -49,7 +49,7 @@ def run(quick: bool) -> list[Row]:
             return segment_objects(s["rgb"], s["depth"], s["K"], seed=0)
 
         def with_open3d(s):
-            plane, _ = fit_plane_ransac(_plane_sample(s["depth"], s["K"]), seed=0, backend="open3d")
+            plane, _ = fit_plane_ransac(plane_sample(s["depth"], s["K"]), seed=0, backend="open3d")
             return segment_objects(s["rgb"], s["depth"], s["K"], plane=plane)
 
         def plane_given(s):

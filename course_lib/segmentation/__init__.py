@@ -10,6 +10,12 @@ From one RGB-D image, in three steps:
 
 Everything here is numpy (and cv2); ``backend='open3d'`` in :func:`fit_plane_ransac`
 is the optional peer, imported lazily.
+
+One idea per file: ``geometry`` (back-projection, normals), ``ransac`` (the plane
+fit, fast and step by step), ``heights`` (heights above the table, filled, and the
+foreground), ``touching`` (touching objects told apart), ``objects`` (the pipeline
+and graspability), ``pose`` (the 3-D grasp pose).  Depth follows one rule
+everywhere (``course_lib.checks.check_depth``): finite, 0 <= d <= 10 m, 0.0 missing.
 """
 
 from course_lib.segmentation.geometry import backproject, surface_normals

@@ -17,10 +17,27 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-__all__ = ["plane_frame", "ray_terms", "plane_coords", "group_percentile", "fill_missing", "foreground"]
+from course_lib.segmentation.geometry import backproject
 
+__all__ = ["plane_sample", "plane_frame", "ray_terms", "plane_coords", "group_percentile", "fill_missing", "foreground"]
+
+_PLANE_POINTS = 25_000  # the plane is fitted on every s-th row and column, s keeping about this many readings
 _KERNEL = cv2.getStructuringElement(cv2.MORPH_RECT, (3, 3))
 _LARGE_HOLE_PX = 16  # a patch of missing depth this large (4-connected) is decided whole, by colour
+
+
+def plane_sample(depth: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """The point map (from ``backproject``) of every s-th row and column, s keeping about ``_PLANE_POINTS`` readings.
+
+    The plane is fitted on this regular subsample: RANSAC's cost grows with
+    the points it scores, and 25,000 readings of a table pin it down.
+    Falls back to every pixel when the subsample holds fewer than 3.
+    """
+    n_valid = int(np.count_nonzero(depth > 0))
+    stride = max(1, int(np.ceil(np.sqrt(n_valid / _PLANE_POINTS))))
+    points = backproject(depth, K)
+    sub = points[::stride, ::stride]
+    return sub if np.count_nonzero(np.isfinite(sub[..., 2])) >= 3 else points
 
 
 def plane_frame(plane: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -78,7 +78,6 @@ from course_lib.segmentation.ransac import fit_plane_ransac
 
 __all__ = ["Segment", "segment_objects"]
 
-_PLANE_POINTS = 25_000  # the plane is fitted on every s-th row and column, s keeping about this many readings
 
 
 @dataclass
@@ -240,22 +239,6 @@ def _describe(mask, hs, h_points, valid, plane, frame, terms, K, label, min_heig
 # the pipeline
 
 
-def _plane_sample(depth: np.ndarray, K: np.ndarray) -> np.ndarray:
-    """The point map (from ``backproject``) of every s-th row and column, s keeping about ``_PLANE_POINTS`` readings.
-
-    The plane is fitted on this regular subsample: RANSAC's cost grows with
-    the points it scores, and 25,000 readings of a table pin it down.
-    Falls back to every pixel when the subsample holds fewer than 3.
-    """
-    from course_lib.segmentation.geometry import backproject
-
-    n_valid = int(np.count_nonzero(depth > 0))
-    stride = max(1, int(np.ceil(np.sqrt(n_valid / _PLANE_POINTS))))
-    points = backproject(depth, K)
-    sub = points[::stride, ::stride]
-    return sub if np.count_nonzero(np.isfinite(sub[..., 2])) >= 3 else points
-
-
 def segment_objects(rgb, depth, K, plane=None, *, min_height_m: float = 0.01, max_height_m: float = 0.30,
                     detect_height_m: float = 0.003, max_opening_m: float = 0.08, min_opening_m: float = 0.005,
                     min_area_px: int = 20, fill_radius_px: int = 8, split_touching: bool = True,
@@ -316,7 +299,7 @@ def segment_objects(rgb, depth, K, plane=None, *, min_height_m: float = 0.01, ma
     if plane is None:
         if int(valid.sum()) < 3:
             raise ValueError("depth: fewer than 3 readings; cannot fit the table plane")
-        plane, _ = fit_plane_ransac(_plane_sample(d, k), threshold_m=threshold_m, seed=seed)
+        plane, _ = fit_plane_ransac(heights.plane_sample(d, k), threshold_m=threshold_m, seed=seed)
     plane = _table_plane(plane)
     frame = heights.plane_frame(plane)
     terms = heights.ray_terms(d.shape, k, frame[0], frame[2], frame[3])
