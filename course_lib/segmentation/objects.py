@@ -239,6 +239,15 @@ def _describe(mask, hs, h_points, valid, plane, frame, terms, K, label, min_heig
 # the pipeline
 
 
+def _largest_first(labels: np.ndarray, min_area_px: int) -> list[int]:
+    """The labels (> 0) of at least ``min_area_px`` pixels, largest first, ties by the first pixel in raster order."""
+    n_lab = int(labels.max()) + 1
+    area = np.bincount(labels.ravel(), minlength=n_lab)
+    values, first = np.unique(labels.ravel(), return_index=True)  # each label's first pixel in raster order
+    first_px = dict(zip(values.tolist(), first.tolist()))
+    return sorted((i for i in range(1, n_lab) if area[i] >= min_area_px), key=lambda i: (-area[i], first_px[i]))
+
+
 def segment_objects(rgb, depth, K, plane=None, *, min_height_m: float = 0.01, max_height_m: float = 0.30,
                     detect_height_m: float = 0.003, max_opening_m: float = 0.08, min_opening_m: float = 0.005,
                     min_area_px: int = 20, fill_radius_px: int = 8, split_touching: bool = True,
@@ -319,11 +328,7 @@ def segment_objects(rgb, depth, K, plane=None, *, min_height_m: float = 0.01, ma
                                         lim["min_area_px"])
     else:
         _, labels = cv2.connectedComponents(fg.astype(np.uint8), connectivity=8)
-    n_lab = int(labels.max()) + 1
-    area = np.bincount(labels.ravel(), minlength=n_lab)
-    values, first = np.unique(labels.ravel(), return_index=True)  # each label's first pixel in raster order
-    first_px = dict(zip(values.tolist(), first.tolist()))
-    ids = sorted((i for i in range(1, n_lab) if area[i] >= lim["min_area_px"]), key=lambda i: (-area[i], first_px[i]))
+    ids = _largest_first(labels, lim["min_area_px"])
     # the footprint's points: a reading's own height (the median would pull the edge of a top down, and a
     # point given too low a height lands outside, by parallax); a missing pixel's, the 3 x 3 median's
     h_points = np.where(valid, filled, h3)

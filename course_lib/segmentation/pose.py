@@ -155,40 +155,10 @@ def grasp_pose_3d(grasp, depth, K, plane=None, normals=None, *, pregrasp_m: floa
         if normals.shape != z.shape + (3,):
             raise ValueError(f"normals: expected shape {z.shape + (3,)} to match depth, got {normals.shape}")
 
-    box, mask = _region(g, z.shape)
-    P = backproject(z[box], _crop_K(fx, fy, cx, cy, box)).astype(np.float64)
-    keep = mask & np.isfinite(P[..., 2])
-    if exclude_table:
-        if plane is None:
-            plane, _ = fit_plane_ransac(backproject(z, K), threshold_m=table_margin_m if table_margin_m > 0 else 0.01)
-        check_plane(plane)  # the rule; the unit scaling below is this function's own, as it always was
-        plane = np.asarray(plane, dtype=np.float64)
-        plane = plane / np.linalg.norm(plane[:3])
-        with np.errstate(invalid="ignore"):
-            keep &= np.abs(P @ plane[:3] + plane[3]) >= table_margin_m
+    intr = (fx, fy, cx, cy)
+    box, P, keep = _region_points(g, z, intr, K, plane, exclude_table, table_margin_m)
     n_points = int(keep.sum())
-    if n_points == 0:
-        raise ValueError(f"grasp: no valid depth points off the table in the central third of the rectangle "
-                         f"centred at ({g[0]:g}, {g[1]:g})")
-
-    if normals is not None:
-        nrm = _finite_rows(normals[box][keep])
-    else:
-        # the window is kept no wider than the region (half-width w/6 along the opening): a part
-        # narrower than it (a pen seen from 0.8 m is 4 px wide) would mix in its side walls' normals;
-        # where the region still has no normal at that width, narrow the window further
-        start = int(min(smooth_px, max(1, np.floor(g[2] / 6.0))))
-        for radius in range(start, 0, -1):
-            nrm = _finite_rows(_normals_around(z, (fx, fy, cx, cy), box, radius)[keep])
-            if len(nrm):
-                break
-    if len(nrm) == 0:
-        raise ValueError(f"grasp: no valid surface normal in the central third of the rectangle centred at "
-                         f"({g[0]:g}, {g[1]:g}) (depth edges or holes everywhere there)")
-    mean = nrm.astype(np.float64).mean(axis=0)
-    if not np.linalg.norm(mean) > 0:
-        raise ValueError("grasp: the surface normals in the region cancel out; no approach direction")
-    approach = -mean / np.linalg.norm(mean)
+    approach = _approach(g, z, intr, box, keep, normals, smooth_px)
 
     x, y, w, _, t = g
     depth_m = float(np.median(P[keep][:, 2]))
@@ -210,6 +180,50 @@ def grasp_pose_3d(grasp, depth, K, plane=None, normals=None, *, pregrasp_m: floa
     pre[:3, 3] = position - pregrasp_m * approach
     return GraspPose(position=position, approach=approach, closing=closing, opening_m=opening_m, pose=pose,
                      pregrasp=pre, n_points=n_points)
+
+
+def _region_points(g: np.ndarray, z: np.ndarray, intr: tuple[float, float, float, float], K, plane,
+                   exclude_table: bool, table_margin_m: float) -> tuple[tuple[slice, slice], np.ndarray, np.ndarray]:
+    """(box, P, keep): the region's bounding box, its float64 point map, and the region's valid points
+    off the table (the plane fitted to the whole depth when None); ValueError when none is left."""
+    box, mask = _region(g, z.shape)
+    P = backproject(z[box], _crop_K(*intr, box)).astype(np.float64)
+    keep = mask & np.isfinite(P[..., 2])
+    if exclude_table:
+        if plane is None:
+            plane, _ = fit_plane_ransac(backproject(z, K), threshold_m=table_margin_m if table_margin_m > 0 else 0.01)
+        check_plane(plane)  # the rule; the unit scaling below is this function's own, as it always was
+        plane = np.asarray(plane, dtype=np.float64)
+        plane = plane / np.linalg.norm(plane[:3])
+        with np.errstate(invalid="ignore"):
+            keep &= np.abs(P @ plane[:3] + plane[3]) >= table_margin_m
+    if not keep.any():
+        raise ValueError(f"grasp: no valid depth points off the table in the central third of the rectangle "
+                         f"centred at ({g[0]:g}, {g[1]:g})")
+    return box, P, keep
+
+
+def _approach(g: np.ndarray, z: np.ndarray, intr: tuple[float, float, float, float], box: tuple[slice, slice],
+              keep: np.ndarray, normals, smooth_px: int) -> np.ndarray:
+    """(3,) unit approach: minus the mean surface normal of the region's kept points."""
+    if normals is not None:
+        nrm = _finite_rows(normals[box][keep])
+    else:
+        # the window is kept no wider than the region (half-width w/6 along the opening): a part
+        # narrower than it (a pen seen from 0.8 m is 4 px wide) would mix in its side walls' normals;
+        # where the region still has no normal at that width, narrow the window further
+        start = int(min(smooth_px, max(1, np.floor(g[2] / 6.0))))
+        for radius in range(start, 0, -1):
+            nrm = _finite_rows(_normals_around(z, intr, box, radius)[keep])
+            if len(nrm):
+                break
+    if len(nrm) == 0:
+        raise ValueError(f"grasp: no valid surface normal in the central third of the rectangle centred at "
+                         f"({g[0]:g}, {g[1]:g}) (depth edges or holes everywhere there)")
+    mean = nrm.astype(np.float64).mean(axis=0)
+    if not np.linalg.norm(mean) > 0:
+        raise ValueError("grasp: the surface normals in the region cancel out; no approach direction")
+    return -mean / np.linalg.norm(mean)
 
 
 def _crop_K(fx: float, fy: float, cx: float, cy: float, box: tuple[slice, slice]) -> np.ndarray:
