@@ -324,11 +324,11 @@ def test_an_object_with_no_depth_at_all_is_not_invented():
 def test_depth_outside_the_rule_raises(value):
     """The one depth rule (course_lib.checks.check_depth): finite and 0 <= d <= 10 m, 0.0 missing.
     NaN and negative readings used to be taken as missing here without a word."""
-    s = sy.render_scene(5, touching=False, families=RELIABLE)
-    depth = s["depth"].copy()
+    depth = np.full((20, 24), 0.6, np.float32)
     depth[7, 5] = value
+    K = np.array([[300.0, 0, 12], [0, 300.0, 10], [0, 0, 1]])
     with pytest.raises(ValueError, match=r"^depth: .*\(row 7, col 5\).*0 <= d <= 10"):
-        segment_objects(s["rgb"], depth, s["K"])
+        segment_objects(np.zeros((20, 24, 3), np.uint8), depth, K)
 
 
 def test_the_course_data_passes_the_depth_rule_and_segments():
