@@ -171,6 +171,17 @@ def test_sequence_missing_files_is_refused(tiny_copy):
         datasets.load_sequences("tiny")
 
 
+def test_sequence_path_changed_in_manifest_names_the_manifest(tiny_copy):
+    """Found by the explore fuzz profile: the error named only the missing file, not the manifest that listed it."""
+    import json
+
+    doc = json.loads((tiny_copy / "manifest.json").read_text())
+    doc["sequences"][1]["path"] = "sequences/seq_nan"
+    (tiny_copy / "manifest.json").write_text(json.dumps(doc))
+    with pytest.raises(FileNotFoundError, match=r"seq_nan/timestamps\.txt: missing, so .* listed in .*manifest\.json"):
+        datasets.load_sequences("tiny")
+
+
 def test_a_users_manifest_is_not_a_build(data_dir):
     """A manifest.json that GraspLab did not write does not make a folder a build; a broken one is named."""
     (data_dir / "tiny" / "manifest.json").write_text('{"status": "incomplete", "mine": true}')

@@ -13,7 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from fuzz_mutations import Restore, Tally, fuzz_settings, mutated, run_loader, valid_sample
+from fuzz_mutations import Restore, Tally, fuzz_settings, mutated, quiet_opencv, run_loader, valid_sample
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -26,6 +26,7 @@ DEPTH_VALUES = [np.nan, np.inf, -np.inf, -1.0, -1e-3, 0.0, 1e30, 5e29, 10.0001, 
 
 @pytest.fixture(scope="module", autouse=True)
 def report():
+    quiet_opencv()
     yield
     for t in TALLY.values():
         print("\n" + t.line())

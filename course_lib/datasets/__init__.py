@@ -125,7 +125,8 @@ def load_sequences(name: str | None = None) -> list[Path]:
             for f in ("timestamps.txt", "events.txt", "meta.json"):
                 if not (root / path / f).is_file():
                     raise FileNotFoundError(
-                        f"{root / path / f}: missing, so sequence {path} of the build in {root} is incomplete; "
+                        f"{root / path / f}: missing, so sequence {path} listed in {root / 'manifest.json'} is "
+                        "incomplete; "
                         f"rerun `{_fileio.finish_command(root, build)}` to finish it (it resumes where it stopped)"
                     )
     folder = root / "sequences"
