@@ -18,6 +18,11 @@ the table) and :func:`normals_to_rgb` (surface normals).  Events
 and OFF blue (:func:`draw_events`).  :func:`put_label` writes legible text
 on any background.
 
+The module is over 500 lines because it holds every drawing helper that
+two or more notebooks share (each function short, with its contract and an
+example); the height and normal maps stay beside :func:`depth_to_rgb`, the
+same colour-map step, for the learned detectors' depth inputs.
+
 Names that moved to a view keep working here (``viz.encoding_to_rgb``,
 ``viz.draw_event_rate``, ``viz.pixel_trace_figure``,
 ``viz.draw_point_cloud``): they load their view module on first use.

@@ -22,6 +22,7 @@ from PIL import Image
 
 from course_lib import widgets
 from course_lib.views import lenz as V
+from course_lib.views.lenz import drawing, inputs
 from course_lib.lenz.detector import LenzDetector
 from course_lib.lenz.patches import extract_patches, lenz_channels
 from course_lib.lenz.search import DEFAULT_HEIGHTS_PX, closed_loop_search, exhaustive_search, sliding_window_candidates
@@ -168,8 +169,8 @@ def test_patch_channels_view_layout_and_colours():
     X[1] = 3.0
     X[1, :2] = 0.0
     img = V.patch_channels_view(P, M, whitened=X.reshape(-1), channel_names=["a", "b"], zoom=2, pad=3, vmax=3.0)
-    left = V._ROW_LABEL_W
-    top_patch, top_white = V._LABEL_H + 3, V._LABEL_H + 3 + 8 + 3
+    left = drawing.ROW_LABEL_W
+    top_patch, top_white = drawing.LABEL_H + 3, drawing.LABEL_H + 3 + 8 + 3
     tile = lambda top, ch: img[top:top + 8, left + ch * 11:left + ch * 11 + 8]  # noqa: E731
     assert np.all(tile(top_patch, 0)[:, :4] == 0) and np.all(tile(top_patch, 0)[:, 4:] == 255)
     greys = {tuple(c) for c in V.MASKED_COLORS}
@@ -283,7 +284,7 @@ def test_filters_view_fades_the_modalities_a_unit_does_not_use():
     assert img.dtype == np.uint8
     # the grids side by side: depth tiles 4 px wide, colour 4 (RGB), normals 4 (RGB); 3 columns + 4 borders
     grid_w = 3 * 4 + 4
-    top = V._title_height(V.FILTER_TITLE_SCALE) + 2 + 1
+    top = drawing.title_height(inputs.FILTER_TITLE_SCALE) + 2 + 1
     def tile(grid, unit):  # noqa: E306
         x0 = grid * (grid_w + 8) + 1 + unit * 5
         return img[top:top + 4, x0:x0 + 4].astype(int)
@@ -302,7 +303,7 @@ def test_filters_view_draws_yuv_filters_in_rgb():
     ae = SparseAutoencoder(7, 1, groups=groups, modality_names=["depth", "colour YUV", "normals"], patch_size=1)
     with torch.no_grad():
         ae.weight_param.copy_(torch.tensor([[0.5, 1.0, 0, 0, 0.5, 0, 0]]))
-    rgb = V._yuv_to_rgb_filters(np.array([1.0, 0.0, 0.0]).reshape(1, 3, 1, 1))[0, :, 0, 0]
+    rgb = inputs._yuv_to_rgb_filters(np.array([1.0, 0.0, 0.0]).reshape(1, 3, 1, 1))[0, :, 0, 0]
     assert np.allclose(rgb, [0.299, 0.587, 0.114], atol=1e-6)
     img = V.filters_view(ae, zoom=1, ncols=1)
     as_yuv = V.filters_view(ae, zoom=1, ncols=1, yuv_as_rgb=False)
@@ -492,7 +493,7 @@ def test_heatmap_strip_crops_each_angle_to_the_segment(scene):
     mask = scene["objects"][0]["mask"]
     score = lambda g: np.sin(g[:, 4]) ** 2  # noqa: E731
     strip = V.heatmap_strip(score, scene, mask, angles_deg=(0, 45, 90), step_px=4, crop_px=10)
-    title = V._title_height(V.CAPTION_SCALE) + 2
+    title = drawing.title_height(V.CAPTION_SCALE) + 2
     assert strip.shape == (title + 88, 3 * 160 + 2 * 4, 3)
     panels = [strip[title:, k * 164:k * 164 + 160] for k in range(3)]
     assert not np.array_equal(panels[0], panels[2])

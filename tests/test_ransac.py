@@ -103,14 +103,15 @@ def test_render_scene_with_sixty_percent_clutter():
 
 
 def test_missing_depth_never_gives_nan():
-    """A depth image with 40% of readings 0.0 and a block of NaN: a finite plane, the inlier mask
-    (H, W) with False at every missing pixel.  A point map with only two valid points: ValueError
-    naming points."""
+    """A depth image with 40% of readings 0.0 (missing), and a point map with a block of NaN points
+    besides: a finite plane, the inlier mask (H, W) with False at every missing pixel.  (NaN *depth*
+    is refused by backproject, checks.check_depth's rule; a point map may carry NaN points.)  A point
+    map with only two valid points: ValueError naming points."""
     s = render_scene(6, tilt_deg=5.0, n_objects=2, shape=(130, 173))
     depth = s["depth"].copy()
     depth[np.random.default_rng(0).random(depth.shape) < 0.4] = 0.0
-    depth[10:40, 20:60] = np.nan
     P = backproject(depth, s["K"])
+    P[10:40, 20:60] = np.nan
     plane, inliers = fit_plane_ransac(P)
     assert np.all(np.isfinite(plane))
     assert not inliers[~np.isfinite(P[..., 2])].any()

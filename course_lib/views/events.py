@@ -312,6 +312,22 @@ def _level_gray(v: np.ndarray, vmax: float) -> np.ndarray:
     return np.repeat(level[:, :, None], 3, axis=2)
 
 
+def _encoding_array(frame_or_channels, kind: str, vmax) -> np.ndarray:
+    """The checked arguments of :func:`encoding_to_rgb`: a finite real (H, W) or (C, H, W) array."""
+    arr = np.asarray(frame_or_channels)
+    if kind not in ENCODING_KINDS:
+        raise ValueError(f"kind: expected one of {list(ENCODING_KINDS)}, got {kind!r}")
+    if arr.ndim not in (2, 3) or arr.size == 0:
+        raise ValueError(f"frame_or_channels: expected an (H, W) or (C, H, W) array, got shape {arr.shape}")
+    if not np.issubdtype(arr.dtype, np.number) or np.issubdtype(arr.dtype, np.complexfloating):
+        raise ValueError(f"frame_or_channels: expected real numbers, got dtype {arr.dtype}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError("frame_or_channels: contains NaN or inf")
+    if vmax is not None and not (np.isfinite(vmax) and vmax > 0):
+        raise ValueError(f"vmax: expected a positive number or None, got {vmax!r}")
+    return arr
+
+
 def encoding_to_rgb(frame_or_channels, kind: str, vmax=None, cmap: str = "inferno", pad: int = 2) -> np.ndarray:
     """Colour an event encoding for display; no events always shows black.
 
@@ -343,17 +359,7 @@ def encoding_to_rgb(frame_or_channels, kind: str, vmax=None, cmap: str = "infern
     >>> encoding_to_rgb(np.array([[[1, 0]], [[0, 2]]]), "count", vmax=1)[0].tolist()  # (2, 1, 2): ON, OFF
     [[215, 25, 28], [30, 90, 230]]
     """
-    arr = np.asarray(frame_or_channels)
-    if kind not in ENCODING_KINDS:
-        raise ValueError(f"kind: expected one of {list(ENCODING_KINDS)}, got {kind!r}")
-    if arr.ndim not in (2, 3) or arr.size == 0:
-        raise ValueError(f"frame_or_channels: expected an (H, W) or (C, H, W) array, got shape {arr.shape}")
-    if not np.issubdtype(arr.dtype, np.number) or np.issubdtype(arr.dtype, np.complexfloating):
-        raise ValueError(f"frame_or_channels: expected real numbers, got dtype {arr.dtype}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError("frame_or_channels: contains NaN or inf")
-    if vmax is not None and not (np.isfinite(vmax) and vmax > 0):
-        raise ValueError(f"vmax: expected a positive number or None, got {vmax!r}")
+    arr = _encoding_array(frame_or_channels, kind, vmax)
 
     def need(ndims, what):
         if arr.ndim not in ndims or (arr.ndim == 3 and what == "two" and arr.shape[0] != 2):

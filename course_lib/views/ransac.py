@@ -37,7 +37,7 @@ import html as _html
 import numpy as np
 
 from course_lib import viz
-from course_lib.checks import check_float, check_int, check_plane, check_rgb, check_sample, check_seed
+from course_lib.checks import check_float, check_plane, check_rgb, check_sample, check_seed
 from course_lib.segmentation import backproject, fit_plane_ransac, segment_objects
 from course_lib.segmentation.ransac import RansacStep, plane_angle_deg
 
@@ -492,11 +492,9 @@ def draw_point_cloud(points, colors=None, ax=None, plane=None, poses=None, arrow
     arrow_m = float(arrow_m)
     if not np.isfinite(arrow_m) or arrow_m <= 0:
         raise ValueError(f"arrow_m: expected a positive length in metres, got {arrow_m!r}")
-    extra = np.zeros((0, 2, 3))
-    if arrows is not None:
-        extra = np.asarray(arrows, dtype=np.float64)
-        if extra.ndim != 3 or extra.shape[1:] != (2, 3) or not np.all(np.isfinite(extra)):
-            raise ValueError(f"arrows: expected a finite (K, 2, 3) array of (start, vector), got shape {extra.shape}")
+    extra = np.zeros((0, 2, 3)) if arrows is None else np.asarray(arrows, dtype=np.float64)
+    if extra.ndim != 3 or extra.shape[1:] != (2, 3) or not np.all(np.isfinite(extra)):
+        raise ValueError(f"arrows: expected a finite (K, 2, 3) array of (start, vector), got shape {extra.shape}")
     pose_arrows, jaws = _pose_arrows(poses, arrow_m) if poses is not None else (np.zeros((0, 2, 3)), [])
     all_arrows = np.concatenate([pose_arrows, extra])
     if ax is None:
@@ -527,9 +525,16 @@ def draw_point_cloud(points, colors=None, ax=None, plane=None, poses=None, arrow
     for seg in jaws:
         ax.plot(seg[:, 0], seg[:, 1], seg[:, 2], color="k", linewidth=2.5, zorder=4)
 
-    # limits from everything drawn; then Y and Z reversed (up = toward the camera)
-    every = [pts] + [all_arrows[:, 0], all_arrows[:, 0] + all_arrows[:, 1]] + jaws
-    every = np.concatenate([e.reshape(-1, 3) for e in every if np.size(e)]) if any(np.size(e) for e in every) \
+    _camera_axes(ax, [pts, all_arrows[:, 0], all_arrows[:, 0] + all_arrows[:, 1]] + jaws)
+    ax.view_init(elev=float(elev), azim=float(azim))
+    if title:
+        ax.set_title(title)
+    return fig
+
+
+def _camera_axes(ax, drawn: list) -> None:
+    """Limits from everything drawn ((..., 3) arrays), Y and Z reversed (up = toward the camera), labels."""
+    every = np.concatenate([e.reshape(-1, 3) for e in drawn if np.size(e)]) if any(np.size(e) for e in drawn) \
         else np.zeros((1, 3))
     lo, hi = every.min(axis=0), every.max(axis=0)
     span = np.maximum(hi - lo, 1e-3)
@@ -541,10 +546,6 @@ def draw_point_cloud(points, colors=None, ax=None, plane=None, poses=None, arrow
     ax.set_xlabel("X (m)")
     ax.set_ylabel("Y (m)")
     ax.set_zlabel("Z, depth (m)")
-    ax.view_init(elev=float(elev), azim=float(azim))
-    if title:
-        ax.set_title(title)
-    return fig
 
 
 # ----------------------------------------------------------------------------- numpy against Open3D
