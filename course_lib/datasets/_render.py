@@ -1,2 +1,3 @@
-"""Moved to ``course_lib.datasets.synthetic.render``; this alias keeps the old import path working."""
-import sys; from course_lib.datasets.synthetic import render; sys.modules[__name__] = render  # noqa: E401,E702
+"""Moved to :mod:`course_lib.datasets.synthetic.render` and :mod:`course_lib.datasets.synthetic.sensor`; this alias keeps ``datasets._render`` working."""
+from course_lib.datasets.synthetic.render import *  # noqa: F401,F403
+from course_lib.datasets.synthetic.sensor import *  # noqa: F401,F403

@@ -1,2 +1,2 @@
-"""Moved to ``course_lib.datasets.synthetic.shapes``; this alias keeps the old import path working."""
-import sys; from course_lib.datasets.synthetic import shapes; sys.modules[__name__] = shapes  # noqa: E401,E702
+"""Moved to :mod:`course_lib.datasets.synthetic.shapes`; this alias keeps ``datasets._shapes`` working."""
+from course_lib.datasets.synthetic.shapes import *  # noqa: F401,F403

@@ -43,11 +43,13 @@ Modules (one idea each)
 * ``shapes`` -- the object families' footprints and their line geometry;
 * ``layout`` -- where the objects lie (drawn, or a designed ``layout``);
 * ``labels`` -- grasp labels: measured on the shapes, projected to pixels;
-* ``render`` -- camera, ray cast, textures, shading and sensor noise;
+* ``render`` -- camera, ray cast, textures and shading;
+* ``sensor`` -- lens blur, image noise and the depth camera;
 * ``motion`` -- the sliding camera and ``render_sequence``;
 * ``events`` -- the DVS emulator on the moving camera:
   ``render_event_sample``, ``render_event_sequence``;
-* ``builder`` and ``manifest`` -- ``build`` and the set's manifest.json;
+* ``builder`` and ``manifest`` -- ``build`` and the set's manifest.json
+  (``manifest.is_complete``: ``"status": "complete"``);
 * ``seeds`` and ``arguments`` -- the random streams and the argument checks.
 
 Randomness: everything is drawn from ``numpy.random.SeedSequence(seed)``

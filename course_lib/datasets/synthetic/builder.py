@@ -55,6 +55,7 @@ MAX_SCENES = 100_000
 MAX_SEQUENCES = 10_000
 STAGING_MARK = ".grasplab-staging"  # the file that marks a staging folder (beside out_dir) as the build's own
 
+_MAX_LISTED_FRAMES = 10_000  # a previous manifest listing more frames for one sequence is not a build of ours
 _SCENE_FILES = ("r.png", "d.tiff", "cpos.txt", "cneg.txt", "mask.png", "meta.json")
 _CORNELL_KEYS = ("rgb", "depth", "K", "grasps", "neg_grasps", "objects", "meta")
 
@@ -116,7 +117,7 @@ def _previous_sequences(out: Path, previous: dict | None) -> list[dict]:
     keep = []
     for e in entries:
         ok = isinstance(e, dict) and isinstance(e.get("path"), str) and (out / e["path"]).resolve().parent == seq_root
-        if not ok or not isinstance(e.get("n_frames"), int) or not 0 <= e["n_frames"] <= 10_000:
+        if not ok or not isinstance(e.get("n_frames"), int) or not 0 <= e["n_frames"] <= _MAX_LISTED_FRAMES:
             raise ValueError(f"{out / MANIFEST}: sequence entry {e!r:.80} is malformed; this is not a build "
                              "GraspLab can replace (remove the folder yourself, or choose another)")
         keep.append(e)

@@ -40,6 +40,12 @@ __all__ = [
     "inside",
     "prims_bounds",
     "footprint_polygon",
+    "rect",
+    "disc",
+    "annulus",
+    "capsule",
+    "part_index",
+    "hsv",
 ]
 
 _TINY = 1e-12
