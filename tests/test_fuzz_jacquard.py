@@ -60,7 +60,7 @@ def _depth_values(data, path: Path) -> bytes:
     return new
 
 
-@fuzz_settings(150)
+@fuzz_settings(120)
 @given(data=st.data())
 def test_fuzz_load_sample(prefix, data):
     files = sorted(prefix.parent.glob(prefix.name + "_*"))

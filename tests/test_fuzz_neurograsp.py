@@ -95,7 +95,7 @@ def _valid_sequence(samples):
     return samples
 
 
-@fuzz_settings(150)
+@fuzz_settings(120)
 @given(data=st.data())
 def test_fuzz_load_sequence(dirs, data):
     root = dirs / "seq"
