@@ -6,6 +6,8 @@
 #   make test    everything CI runs
 #   make data    build the small synthetic set (SIZE=full for the NeuroGrasp-sized one)
 #   make bench   the benchmark table (installs benchmark-only peers)
+#   make mutants mutation testing of the core modules with mutmut (not part of CI; MUTANTS="dvs whitening")
+#   make clean-notebooks  strip outputs from the working copies of the notebooks
 
 SHELL := /bin/bash
 PYTHON ?= python3
@@ -17,8 +19,10 @@ LAB_ARGS ?=
 ROOT_FLAG := $(if $(filter 0,$(shell id -u)),--allow-root,)
 SIZE ?= small
 PYTEST_ARGS ?=
+MUTANTS ?=
+MUTANT_JOBS ?= 1
 
-.PHONY: setup lab test unit notebooks clean-notebooks data bench
+.PHONY: setup lab test unit notebooks clean-notebooks data bench mutants
 
 $(STAMP): environment.txt pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -27,7 +31,9 @@ $(STAMP): environment.txt pyproject.toml
 	$(PY) -m pip install -q --no-deps --no-build-isolation -e . || $(PY) -m pip install -q --no-deps -e .
 	@touch $(STAMP)
 
+# setup also installs nbstripout's git filter (git add strips notebook outputs) and the lab's kernelspec
 setup: $(STAMP)
+	@$(PY) tools/check_notebooks_clean.py --install
 	@$(PY) -m course_lib doctor --quiet
 
 lab: setup
@@ -53,3 +59,7 @@ data: setup
 bench: setup
 	$(PY) -m pip install -q -r requirements-bench.txt
 	$(PY) -m benchmarks
+
+mutants: setup
+	$(PY) -m pip install -q "$$(grep -E '^mutmut==' requirements-bench.txt)"
+	$(PY) tools/mutants.py --jobs $(MUTANT_JOBS) $(MUTANTS)

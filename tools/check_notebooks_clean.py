@@ -1,57 +1,139 @@
-"""Fail when a committed notebook carries outputs or execution counts (``--fix`` strips them).
+"""Notebooks are committed without outputs: nbstripout strips them, this script checks and sets it up.
 
-Usage: python tools/check_notebooks_clean.py [--fix] DIR_OR_NOTEBOOK ...
+nbstripout (PyPI) does the stripping; the options live here, once (NBSTRIPOUT_ARGS), and serve
+the git filter, the check and the fix alike:
+
+* ``--install`` (run by ``make setup``): installs nbstripout's git filter in .git/config, so that
+  ``git add`` stores a notebook without outputs, execution counts and the volatile metadata
+  JupyterLab writes on save (language_info details, cell collapse state, ...), whatever the
+  working copy holds.  Cell ids are kept (``--keep-id``): the notebooks give them stable names.
+  It also registers the venv's kernel as 'python3' named "Python 3", the kernelspec the
+  committed notebooks carry, so a save in the lab writes the same kernelspec back.
+* the check (``make unit``): ``nbstripout --verify`` on what git would commit, the staged copy
+  of each notebook (a notebook git does not track yet: the file).  A notebook saved in the lab,
+  outputs and all, therefore does not fail the local test; one staged with outputs does.
+  With ``--worktree``, or when the environment variable CI is set, it verifies the files
+  themselves: in CI's fresh clone they are the committed notebooks.
+* ``--fix`` (``make clean-notebooks``): strips the working copies in place.
+
+Usage: python tools/check_notebooks_clean.py [--install | --fix | --worktree] DIR_OR_NOTEBOOK ...
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import os
+import shlex
+import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
+# Metadata a save in JupyterLab changes without the author meaning to (nbstripout strips outputs,
+# execution counts, metadata.widgets, cell.metadata.collapsed/scrolled/execution/... by itself).
+EXTRA_KEYS = " ".join([
+    "metadata.language_info.codemirror_mode", "metadata.language_info.file_extension",
+    "metadata.language_info.mimetype", "metadata.language_info.nbconvert_exporter",
+    "metadata.language_info.pygments_lexer", "metadata.language_info.version",
+    "metadata.vscode", "cell.metadata.jp-MarkdownHeadingCollapsed", "cell.metadata.trusted",
+])
+NBSTRIPOUT_ARGS = ["--keep-id", "--extra-keys", EXTRA_KEYS]
+KERNEL_NAME, KERNEL_DISPLAY_NAME = "python3", "Python 3"  # as the committed notebooks' kernelspec
 
-def dirty_cells(nb: dict) -> list[int]:
-    """Indices of code cells that have outputs or an execution count."""
-    return [
-        i
-        for i, cell in enumerate(nb.get("cells", []))
-        if cell.get("cell_type") == "code" and (cell.get("outputs") or cell.get("execution_count") is not None)
-    ]
+
+def nbstripout(*args: str, **kwargs) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "nbstripout", *NBSTRIPOUT_ARGS, *args], **kwargs)
 
 
-def strip(nb: dict) -> dict:
-    for cell in nb.get("cells", []):
-        if cell.get("cell_type") == "code":
-            cell["outputs"] = []
-            cell["execution_count"] = None
-    return nb
+def in_ci() -> bool:
+    return os.environ.get("CI", "").strip().lower() not in ("", "0", "false", "no")
+
+
+def notebooks(paths: list[str]) -> list[Path]:
+    files: list[Path] = []
+    for p in map(Path, paths):
+        files.extend(sorted(p.rglob("*.ipynb")) if p.is_dir() else [p])
+    return [f for f in files if ".ipynb_checkpoints" not in f.parts]
+
+
+def staged(path: Path) -> bytes | None:
+    """The staged (index) content of ``path``, or None where git does not track it."""
+    res = subprocess.run(["git", "show", f":./{path.as_posix()}"], cwd=Path.cwd(), capture_output=True)
+    return res.stdout if res.returncode == 0 else None
+
+
+def verify(files: list[Path], names: list[str]) -> list[str]:
+    """The names of the notebooks that ``nbstripout --verify`` would change (one nbstripout run for all)."""
+    res = nbstripout("--verify", *map(str, files), capture_output=True, text=True)
+    changed = {line.removeprefix("Dry run: would have stripped ").strip() for line in res.stdout.splitlines()
+               if line.startswith("Dry run:")}
+    if res.returncode and not changed:
+        raise SystemExit(f"nbstripout --verify failed: {res.stderr.strip() or res.stdout.strip()}")
+    return [name for f, name in zip(files, names) if str(f) in changed]
+
+
+def check(files: list[Path], worktree: bool) -> int:
+    """Number of notebooks that nbstripout would change: the staged copies, or the files."""
+    names = [str(f) for f in files]
+    if worktree:
+        bad, where = verify(files, names), "committed"
+    else:
+        with tempfile.TemporaryDirectory() as tmp:
+            copies = []
+            for i, f in enumerate(files):
+                content = staged(f)
+                if content is None:  # not tracked yet: what `git add` would start from is the file
+                    copies.append(f)
+                    continue
+                copies.append(Path(tmp) / f"{i}.ipynb")
+                copies[-1].write_bytes(content)
+            bad, where = verify(copies, names), "staged"
+    for name in bad:
+        print(f"{name}: the {where} notebook carries outputs or volatile metadata; run `make clean-notebooks` "
+              "and `git add` it again (`make setup` installs the git filter that strips it on commit)")
+    print(f"{len(files)} notebooks checked ({where} copies, nbstripout --verify), {len(bad)} not clean")
+    return len(bad)
+
+
+def install_kernel() -> None:
+    """Register this Python as the lab's 'python3' kernel, named as the committed notebooks name it."""
+    subprocess.run([sys.executable, "-m", "ipykernel", "install", "--sys-prefix", "--name", KERNEL_NAME,
+                    "--display-name", KERNEL_DISPLAY_NAME], check=True, capture_output=True)
+
+
+def install_filter() -> None:
+    """Install nbstripout's git filter, with NBSTRIPOUT_ARGS, in the git checkout around the working directory."""
+    if subprocess.run(["git", "rev-parse", "--git-dir"], capture_output=True).returncode:
+        print("not a git checkout: no nbstripout filter installed (clean notebooks with `make clean-notebooks`)")
+        return
+    subprocess.run([sys.executable, "-m", "nbstripout", "--install"], check=True)
+    command = f"{shlex.quote(sys.executable)} -m nbstripout {' '.join(map(shlex.quote, NBSTRIPOUT_ARGS))}"
+    for key, value in (("filter.nbstripout.clean", command), ("diff.ipynb.textconv", command + " -t")):
+        subprocess.run(["git", "config", key, value], check=True)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("paths", nargs="+")
-    parser.add_argument("--fix", action="store_true", help="strip outputs in place")
+    parser.add_argument("paths", nargs="*")
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--install", action="store_true",
+                      help="install the git filter (in the checkout around the working directory) and the lab's kernelspec")
+    mode.add_argument("--fix", action="store_true", help="strip the working copies in place")
+    mode.add_argument("--worktree", action="store_true", help="verify the files, not the staged copies")
     args = parser.parse_args(argv)
-    files: list[Path] = []
-    for p in map(Path, args.paths):
-        files.extend(sorted(p.rglob("*.ipynb")) if p.is_dir() else [p])
-    files = [f for f in files if ".ipynb_checkpoints" not in f.parts]
-    bad = 0
-    for f in files:
-        nb = json.loads(f.read_text())
-        cells = dirty_cells(nb)
-        if cells and args.fix:
-            f.write_text(json.dumps(strip(nb), indent=1, ensure_ascii=False) + "\n")
-            print(f"stripped {f}")
-        elif cells:
-            print(f"{f}: code cells {cells} carry outputs; run `make clean-notebooks`")
-            bad += 1
+    if args.install:
+        install_kernel()
+        install_filter()
+        return 0
+    files = notebooks(args.paths)
     if not files:
         print("no notebooks found", file=sys.stderr)
         return 1
-    print(f"{len(files)} notebooks checked, {bad} with outputs")
-    return 1 if bad else 0
+    if args.fix:
+        nbstripout(*map(str, files), check=True)
+        print(f"stripped {len(files)} notebooks (outputs, execution counts, volatile metadata)")
+        return 0
+    return 1 if check(files, worktree=args.worktree or in_ci()) else 0
 
 
 if __name__ == "__main__":
