@@ -43,7 +43,7 @@ def realistic_events(n: int, duration_s: float = 0.1, seed: int = 3) -> np.ndarr
 
 
 def run(quick: bool) -> list[Row]:
-    from course_lib.views import events as event_view
+    from course_lib.views import events as event_views
 
     n = 1_000_000
     ev = realistic_events(n, duration_s=0.05 if quick else 0.1)
@@ -51,9 +51,9 @@ def run(quick: bool) -> list[Row]:
     window = t_end - int(ev["t"][0]) + 1  # the whole stream
     repeat = 3 if quick else 7
     rows = []
-    for enc in event_view.ENCODINGS:
-        event_view.encoding_view(ev, SENSOR, t_end, window, enc)  # warm-up
-        ms = 1000.0 * best_time(lambda e=enc: event_view.encoding_view(ev, SENSOR, t_end, window, e), repeat=repeat)
+    for enc in event_views.ENCODINGS:
+        event_views.encoding_view(ev, SENSOR, t_end, window, enc)  # warm-up
+        ms = 1000.0 * best_time(lambda e=enc: event_views.encoding_view(ev, SENSOR, t_end, window, e), repeat=repeat)
         rows.append(Row(f"encoding_view {enc}, 1M events 260x346", ms, "ms", f"target {TARGET_MS:.0f} ms",
                         TARGET_MS, higher_is_better=False, target=1.0,
                         note=f"slice + encode + colour + PNG, best of {repeat}"))

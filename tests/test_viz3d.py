@@ -24,7 +24,7 @@ from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 from PIL import Image
 
 from course_lib import viz, widgets
-from course_lib.views import ransac as ransac_view
+from course_lib.views import ransac as ransac_views
 from course_lib.datasets import synthetic
 from course_lib.segmentation import GraspPose
 
@@ -109,10 +109,10 @@ def test_point_cloud_stride_nan_and_max_points():
     """A 10 x 12 point map with stride 2 keeps 5 x 6 = 30 points, minus the one NaN among them."""
     P = np.dstack([*np.meshgrid(np.linspace(-0.1, 0.1, 12), np.linspace(-0.1, 0.1, 10)), np.full((10, 12), 0.7)])
     P[0, 0] = np.nan
-    fig = ransac_view.draw_point_cloud(P, stride=2)
+    fig = ransac_views.draw_point_cloud(P, stride=2)
     ax = fig.axes[0]
     assert ax.name == "3d" and _scatter_count(ax) == 29
-    fig2 = ransac_view.draw_point_cloud(P, stride=1, max_points=50)
+    fig2 = ransac_views.draw_point_cloud(P, stride=1, max_points=50)
     assert _scatter_count(fig2.axes[0]) == 50
 
 
@@ -121,7 +121,7 @@ def test_point_cloud_plane_arrows_poses_and_reversed_axes():
     pts = np.c_[rng.uniform(-0.2, 0.2, (300, 2)), np.full(300, 0.7)]
     pose = GraspPose(position=np.array([0, 0, 0.65]), approach=np.array([0, 0, 1.0]),
                      closing=np.array([1.0, 0, 0]), opening_m=0.05, pose=np.eye(4), pregrasp=np.eye(4), n_points=10)
-    fig = ransac_view.draw_point_cloud(pts, colors=np.full((300, 3), 200, np.uint8), plane=[0, 0, -1, 0.7], poses=[pose],
+    fig = ransac_views.draw_point_cloud(pts, colors=np.full((300, 3), 200, np.uint8), plane=[0, 0, -1, 0.7], poses=[pose],
                                arrows=[[[0.1, 0, 0.5], [0, 0, 0.1]]])
     ax = fig.axes[0]
     assert sum(isinstance(c, Poly3DCollection) for c in ax.collections) == 1  # the plane
@@ -137,7 +137,7 @@ def test_point_cloud_plane_patch_lies_on_the_plane():
     rng = np.random.default_rng(1)
     pts = rng.uniform(-0.3, 0.3, (200, 3)) + [0, 0, 0.8]
     plane = np.array([0.1, -0.2, -1.0, 0.9])
-    corners = ransac_view._plane_patch(plane, pts)
+    corners = ransac_views._plane_patch(plane, pts)
     unit = plane / np.linalg.norm(plane[:3])
     assert corners.shape == (4, 3) and np.allclose(corners @ unit[:3] + unit[3], 0.0, atol=1e-12)
 
@@ -145,9 +145,9 @@ def test_point_cloud_plane_patch_lies_on_the_plane():
 def test_point_cloud_into_a_given_axes():
     fig = plt.figure()
     ax = fig.add_subplot(projection="3d")
-    assert ransac_view.draw_point_cloud(np.zeros((3, 3)) + [0, 0, 1], ax=ax) is fig
+    assert ransac_views.draw_point_cloud(np.zeros((3, 3)) + [0, 0, 1], ax=ax) is fig
     with pytest.raises(ValueError, match="ax"):
-        ransac_view.draw_point_cloud(np.zeros((3, 3)), ax=plt.figure().add_subplot())
+        ransac_views.draw_point_cloud(np.zeros((3, 3)), ax=plt.figure().add_subplot())
 
 
 @pytest.mark.parametrize("kw, name", [
@@ -157,12 +157,12 @@ def test_point_cloud_into_a_given_axes():
 ])
 def test_point_cloud_errors(kw, name):
     with pytest.raises(ValueError, match=name):
-        ransac_view.draw_point_cloud(np.zeros((5, 3)) + [0, 0, 1], **kw)
+        ransac_views.draw_point_cloud(np.zeros((5, 3)) + [0, 0, 1], **kw)
 
 
 def test_point_cloud_bad_points():
     with pytest.raises(ValueError, match="points"):
-        ransac_view.draw_point_cloud(np.zeros((5, 2)))
+        ransac_views.draw_point_cloud(np.zeros((5, 2)))
 
 
 # ----------------------------------------------------------------------------- the RANSAC explorer
@@ -182,7 +182,7 @@ def test_explorer_structure_and_initial_state(scene):
     assert isinstance(app.image, W.Image) and isinstance(app.report, W.HTML)
     assert app.threshold.value == 10.0 and app.iterations.value == 1000 and app.threshold_m == pytest.approx(0.01)
     assert _png(app.image.value).shape == scene["rgb"].shape
-    assert app.report.value == ransac_view.ransac_view(scene, threshold_m=0.01, iterations=1000, seed=0)[1]
+    assert app.report.value == ransac_views.ransac_view(scene, threshold_m=0.01, iterations=1000, seed=0)[1]
 
 
 def test_explorer_larger_threshold_more_inliers(scene):
@@ -219,13 +219,13 @@ def test_explorer_iterations_and_seed(scene):
 
 def test_explorer_makes_one_call_per_change(scene, monkeypatch):
     calls = []
-    real = ransac_view.ransac_view
+    real = ransac_views.ransac_view
 
     def counting(*args, **kw):
         calls.append(kw)
         return real(*args, **kw)
 
-    monkeypatch.setattr(ransac_view, "ransac_view", counting)
+    monkeypatch.setattr(ransac_views, "ransac_view", counting)
     app = widgets.ransac_explorer(scene)
     app.threshold.value = 4.0
     app.seed.value = 3

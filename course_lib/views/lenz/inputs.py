@@ -22,7 +22,7 @@ import numpy as np
 from course_lib import viz
 from course_lib.checks import check_int, check_sample
 from course_lib.grasp import as_grasps
-from course_lib.lenz.patches import _RGB_TO_YUV, channel_layout, extract_patches, lenz_channels, wang_channels
+from course_lib.lenz.patches import RGB_TO_YUV, channel_layout, extract_patches, sample_channels
 from course_lib.lenz.ssae import first_layer_filters, filter_grid, modality_usage
 from course_lib.lenz.whitening import WhiteningStats, whiten
 from course_lib.views.lenz.drawing import (LABEL_H, ROW_LABEL_W, checkerboard, close_up, diverging_rgb, draw_text,
@@ -210,17 +210,13 @@ def _diverging_bar(height: int, vmax: float, width: int = 12) -> np.ndarray:
 def grasp_channels(sample: dict, kind: str = "lenz") -> tuple[np.ndarray, np.ndarray]:
     """The channel stack of a sample for ``kind`` ('lenz': 7 channels, 'wang': 9), with its validity.
 
-    ``lenz_channels`` or ``wang_channels`` of ``sample['rgb']``,
-    ``['depth']`` and ``['K']``: ``(channels (H, W, C) float32, valid
-    (H, W, C) bool)``.  Compute it once per sample and pass it to
-    :func:`whitening_view` when the same sample is viewed many times.
+    :func:`course_lib.lenz.patches.sample_channels` (``lenz_channels`` or
+    ``wang_channels`` of ``sample['rgb']``, ``['depth']`` and ``['K']``)
+    after :func:`course_lib.checks.check_sample`: ``(channels (H, W, C)
+    float32, valid (H, W, C) bool)``.  Compute it once per sample and pass
+    it to :func:`whitening_view` when the same sample is viewed many times.
     """
-    check_sample(sample)
-    if kind == "lenz":
-        return lenz_channels(sample["rgb"], sample["depth"], sample["K"])
-    if kind == "wang":
-        return wang_channels(sample["rgb"], sample["depth"], sample["K"])
-    raise ValueError(f"kind: expected 'lenz' or 'wang', got {kind!r}")
+    return sample_channels(check_sample(sample), kind)
 
 
 def _one_grasp(grasp, name: str = "grasp") -> np.ndarray:
@@ -330,7 +326,7 @@ def _yuv_to_rgb_filters(f: np.ndarray) -> np.ndarray:
     A unit's response to colour is ``w_yuv . (A rgb) = (A^T w_yuv) . rgb``
     with A the RGB -> YUV matrix, so its filter in RGB is ``A^T w_yuv``.
     """
-    return np.einsum("ck,hcyx->hkyx", _RGB_TO_YUV.astype(np.float64), f)
+    return np.einsum("ck,hcyx->hkyx", RGB_TO_YUV.astype(np.float64), f)
 
 
 def filters_view(ae, modality_names: Sequence[str] | None = None, *, size: int | None = None,
