@@ -212,7 +212,7 @@ def test_encoding_to_rgb_bad_input(arr, kind, word):
 def test_draw_event_rate_on_bars_up_off_bars_down():
     img = D.draw_event_rate([0, 1000, 2000], [10, 0], [0, 10], size=(100, 200))
     assert img.shape == (100, 200, 3)
-    mid = (14 + 86) // 2
+    mid = (17 + 83) // 2
     on_px = np.all(img == ON, axis=2)
     off_px = np.all(img == OFF, axis=2)
     ys, xs = np.nonzero(on_px)

@@ -284,7 +284,7 @@ def draw_event_rate(edges_us, on_counts, off_counts, size=(260, 346)) -> np.ndar
         if c.shape != (nb,) or np.any(c < 0) or not np.all(np.isfinite(c)):
             raise ValueError(f"{name}: expected {nb} non-negative counts (one per bin), got shape {c.shape}")
     out = np.full((hgt, wid, 3), 255, np.uint8)
-    left, right, top, bottom = 4, wid - 4, 14, hgt - 14
+    left, right, top, bottom = 4, wid - 4, 17, hgt - 17
     mid = (top + bottom) // 2
     half = max(mid - top, 1)
     peak = max(float(on.max()), float(off.max()), 1.0)
@@ -299,12 +299,13 @@ def draw_event_rate(edges_us, on_counts, off_counts, size=(260, 346)) -> np.ndar
             cv2.rectangle(out, (x0, mid + 1), (x1, mid + down), OFF_COLOR, -1)
     cv2.line(out, (left, mid), (right, mid), (0, 0, 0), 1)
     ink = (40, 40, 40)
-    cv2.putText(out, f"ON  (max {int(peak)}/bin)", (left, top - 3), viz.FONT, 0.35, ink, 1, cv2.LINE_AA)
-    cv2.putText(out, "OFF", (left, bottom + 11), viz.FONT, 0.35, ink, 1, cv2.LINE_AA)
+    text = dict(fontFace=viz.FONT, fontScale=viz.LABEL_SCALE, color=ink, thickness=1, lineType=cv2.LINE_AA)
+    cv2.putText(out, f"ON  (max {int(peak)}/bin)", (left, top - 4), **text)
+    cv2.putText(out, "OFF", (left, bottom + 13), **text)
     t_end = f"{edges[-1] / 1000.0:.1f} ms"
-    (tw, _), _ = cv2.getTextSize(t_end, viz.FONT, 0.35, 1)
-    cv2.putText(out, t_end, (right - tw, bottom + 11), viz.FONT, 0.35, ink, 1, cv2.LINE_AA)
-    cv2.putText(out, f"{edges[0] / 1000.0:.1f}", (left + 30, bottom + 11), viz.FONT, 0.35, ink, 1, cv2.LINE_AA)
+    (tw, _), _ = cv2.getTextSize(t_end, viz.FONT, viz.LABEL_SCALE, 1)
+    cv2.putText(out, t_end, (right - tw, bottom + 13), **text)
+    cv2.putText(out, f"{edges[0] / 1000.0:.1f}", (left + 36, bottom + 13), **text)
     return out
 
 
