@@ -440,6 +440,11 @@ def test_sequence_frames_are_the_scene_and_its_luminance():
         (dict(seed=0, n_objects=0), "n_objects"),
         (dict(seed=0, max_opening_m=0), "max_opening_m"),
         (dict(seed=0, shadows="yes"), "shadows"),
+        (dict(seed=True), "seed"),
+        (dict(seed=0, light=None), "light"),
+        (dict(seed=0, shape=(100_000, 100_000)), "size"),  # would ask for 10^10 rays at once
+        (dict(seed=0, max_opening_m=float("nan")), "max_opening_m"),
+        (dict(seed=0, jaw_m="wide"), "jaw_m"),
     ],
 )
 def test_bad_arguments_raise_value_errors_naming_them(kwargs, name):
@@ -454,6 +459,21 @@ def test_bad_sequence_arguments():
         sy.render_sequence(0, duration_s=0)
     with pytest.raises(ValueError, match="spoon"):
         sy.render_sequence(0, spoon=1)
+
+
+@pytest.mark.parametrize("call", [
+    lambda: sy.render_sequence(0, duration_s=1e12),
+    lambda: sy.render_sequence(0, duration_s=1.0, rate_hz=1e9),
+    lambda: sy.render_event_sample(0, window_ms=1e15),
+    lambda: sy.render_event_sequence(0, n_rgb_frames=10**400),
+    lambda: sy.render_event_sequence(0, n_rgb_frames=10**6),
+])
+def test_motion_requests_beyond_the_frame_limit_fail_at_once(call):
+    """Absurd durations or counts are refused before any frame is rendered (they used to run for ever)."""
+    from course_lib.datasets.synthetic.arguments import MAX_RENDERED_FRAMES
+
+    with pytest.raises(ValueError, match=f"{MAX_RENDERED_FRAMES}"):
+        call()
 
 
 # --------------------------------------------------------------------------

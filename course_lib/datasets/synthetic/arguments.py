@@ -14,11 +14,13 @@ import numpy as np
 from course_lib.checks import MAX_SENSOR_SIDE, check_choice, check_float, check_seed
 from course_lib.datasets.synthetic.shapes import FAMILIES
 
-__all__ = ["SHAPES", "SCENE_DEFAULTS", "check_seed", "check_range", "check_number", "check_light", "resolve_shape",
+__all__ = ["SHAPES", "SCENE_DEFAULTS", "check_seed", "check_range", "check_number", "check_light", "check_frame_count",
+           "resolve_shape",
            "check_families", "check_n_objects", "scene_args"]
 
 SHAPES = {"davis": (260, 346), "cornell": (480, 640)}
 MAX_SIDE_PX = MAX_SENSOR_SIDE  # the largest image side render_scene makes (the largest sensor side)
+MAX_RENDERED_FRAMES = 20_000  # the most frames one motion call renders: 20 s at 1 kHz (render_sequence keeps them all)
 
 
 def check_range(value, name: str, lo: float, hi: float) -> tuple[float, float]:
@@ -40,6 +42,13 @@ def check_number(value, name: str, lo: float = 0.0, positive: bool = True) -> fl
     if positive and v <= lo:
         raise ValueError(f"{name}: expected a finite number > {lo}, got {value!r}")
     return v
+
+
+def check_frame_count(n_frames: float, name: str) -> None:
+    """ValueError naming ``name`` if a call would render more than MAX_RENDERED_FRAMES frames (``n_frames``)."""
+    if not n_frames <= MAX_RENDERED_FRAMES:
+        raise ValueError(f"{name}: asks for {n_frames:.4g} rendered frames; at most MAX_RENDERED_FRAMES = "
+                         f"{MAX_RENDERED_FRAMES} per call (20 s at 1 kHz)")
 
 
 def check_light(light, allowed=("light", "dark")) -> str:

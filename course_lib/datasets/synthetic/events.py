@@ -12,8 +12,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from course_lib.checks import check_int
 from course_lib.datasets.synthetic import render
-from course_lib.datasets.synthetic.arguments import check_light, check_number, check_seed
+from course_lib.datasets.synthetic.arguments import (MAX_RENDERED_FRAMES, check_frame_count, check_light, check_number,
+                                                     check_seed)
 from course_lib.datasets.synthetic.motion import camera_at, moving_scene
 from course_lib.datasets.synthetic.scene import Scene, luminance_dn, sample_at, scene_meta
 from course_lib.datasets.synthetic.seeds import EVENTS, SENSOR, stream
@@ -169,6 +171,7 @@ def render_event_sample(seed: int, light: str = "light", *, window_ms: float = E
     warmup_ms = check_number(warmup_ms, "warmup_ms", positive=False)
     rate_hz = check_number(rate_hz, "rate_hz")
     check_light(light)
+    check_frame_count((warmup_ms + window_ms) * rate_hz / 1000.0, "window_ms")
     n_steps = max(int(np.ceil((warmup_ms + window_ms) * rate_hz / 1000.0 - 1e-9)), 1)
     emu, emu_meta = emulator_for(emulator, seed)
     scene, speed, direction, velocity = moving_scene(seed, n_steps / rate_hz, speed_mm_s, direction_deg, light,
@@ -214,14 +217,13 @@ def render_event_sequence(seed: int, light: str = "light", *, n_rgb_frames: int 
     ((2, 260, 346, 3), [33000, 67000], (260, 346))
     """
     seed = check_seed(seed)
-    if (isinstance(n_rgb_frames, (bool, np.bool_)) or not isinstance(n_rgb_frames, (int, np.integer))
-        or n_rgb_frames < 1):
-        raise ValueError(f"n_rgb_frames: expected a positive integer, got {n_rgb_frames!r}")
+    n_rgb_frames = check_int(n_rgb_frames, "n_rgb_frames", low=1, high=MAX_RENDERED_FRAMES)
     rate_hz = check_number(rate_hz, "rate_hz")
     rgb_rate_hz = check_number(rgb_rate_hz, "rgb_rate_hz")
     if rgb_rate_hz > rate_hz:
         raise ValueError(f"rgb_rate_hz: {rgb_rate_hz} is above rate_hz {rate_hz}; RGB frames lie on the high-rate grid")
     check_light(light)
+    check_frame_count(n_rgb_frames * rate_hz / rgb_rate_hz, "n_rgb_frames")
     rgb_steps = np.rint(np.arange(1, int(n_rgb_frames) + 1) * rate_hz / rgb_rate_hz).astype(np.int64)
     n_steps = int(rgb_steps[-1])
     emu, emu_meta = emulator_for(emulator, seed)

@@ -11,7 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 from course_lib.datasets.synthetic import render
-from course_lib.datasets.synthetic.arguments import SCENE_DEFAULTS, check_number, check_seed, scene_args
+from course_lib.datasets.synthetic.arguments import (SCENE_DEFAULTS, check_frame_count, check_number, check_seed,
+                                                     scene_args)
 from course_lib.datasets.synthetic.scene import Scene, luminance_dn, make_scene, object_dicts, render_view, scene_meta
 from course_lib.datasets.synthetic.seeds import MOTION, SENSOR, stream
 
@@ -97,6 +98,7 @@ def render_sequence(seed: int, *, duration_s: float = 0.1, rate_hz: float = 1000
     rgb_rate_hz = check_number(rgb_rate_hz, "rgb_rate_hz")
     if rgb_rate_hz > rate_hz:
         raise ValueError(f"rgb_rate_hz: {rgb_rate_hz} is above rate_hz {rate_hz}; RGB frames lie on the high-rate grid")
+    check_frame_count(duration_s * rate_hz + 1, "duration_s")
     scene, speed, direction, velocity = moving_scene(seed, duration_s, speed_mm_s, direction_deg, light, shadows,
                                                      size, shape, scene_options)
 
