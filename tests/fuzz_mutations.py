@@ -201,3 +201,38 @@ def quiet_opencv():
         cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
     except AttributeError:  # pragma: no cover - an OpenCV build without the logging module
         pass
+
+
+def tally_report(*tallies: Tally):
+    """A module-scoped autouse fixture that quiets OpenCV and prints each tally when the module ends.
+
+    Use as ``report = tally_report(TALLY_A, TALLY_B)`` at the top of a fuzz module.
+    """
+    import pytest
+
+    @pytest.fixture(scope="module", autouse=True)
+    def report():
+        quiet_opencv()
+        yield
+        for t in tallies:
+            print("\n" + t.line())
+
+    return report
+
+
+DEPTH_VALUES = [float("nan"), float("inf"), float("-inf"), -1.0, -1e-3, 0.0, 1e30, 5e29, 10.0001, 11.0, 0.7, 3.0]
+
+
+def depth_value_mutation(data, path: Path) -> bytes:
+    """The bytes of the float TIFF ``path`` with one to five pixels set to a drawn value of ``DEPTH_VALUES``."""
+    from course_lib.datasets import _fileio
+
+    depth = _fileio.read_float_tiff(path).copy()
+    for _ in range(data.draw(st.integers(1, 5), label="n pixels")):
+        r, c = data.draw(st.integers(0, depth.shape[0] - 1)), data.draw(st.integers(0, depth.shape[1] - 1))
+        depth[r, c] = data.draw(st.sampled_from(DEPTH_VALUES), label="depth value")
+    out = path.with_name("_tmp.tiff")
+    _fileio.write_float_tiff(out, depth, overwrite=True)
+    new = out.read_bytes()
+    out.unlink()
+    return new

@@ -6,7 +6,7 @@ FileNotFoundError naming the file.
 """
 
 import pytest
-from fuzz_mutations import Restore, Tally, fuzz_settings, mutated, run_loader, valid_grasps
+from fuzz_mutations import Restore, Tally, fuzz_settings, mutated, run_loader, tally_report, valid_grasps
 from hypothesis import given
 
 from course_lib.datasets import cornell, neurograsp
@@ -15,11 +15,7 @@ REPO_TINY = __import__("pathlib").Path(__file__).resolve().parent.parent / "data
 TALLY = {"cornell rects": Tally("cornell rects"), "neurograsp labels": Tally("neurograsp labels")}
 
 
-@pytest.fixture(scope="module", autouse=True)
-def report():
-    yield
-    for t in TALLY.values():
-        print("\n" + t.line())
+report = tally_report(*TALLY.values())
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from fuzz_mutations import Restore, Tally, fuzz_settings, mutated, quiet_opencv, run_loader, valid_sample
+from fuzz_mutations import (Restore, Tally, depth_value_mutation, fuzz_settings, mutated, run_loader, tally_report,
+                            valid_sample)
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -21,15 +22,9 @@ from course_lib.datasets import _fileio, cornell
 
 TINY = Path(__file__).resolve().parent.parent / "data" / "tiny"
 TALLY = {"cornell sample": Tally("cornell sample (tiff depth)"), "cornell pcd": Tally("cornell sample (point cloud)")}
-DEPTH_VALUES = [np.nan, np.inf, -np.inf, -1.0, -1e-3, 0.0, 1e30, 5e29, 10.0001, 11.0, 3.0]
 
 
-@pytest.fixture(scope="module", autouse=True)
-def report():
-    quiet_opencv()
-    yield
-    for t in TALLY.values():
-        print("\n" + t.line())
+report = tally_report(*TALLY.values())
 
 
 @pytest.fixture(scope="module")
@@ -68,12 +63,7 @@ def _value_mutation(data, path: Path) -> bytes | None:
     out = path.with_name("_tmp" + path.suffix)
     out.unlink(missing_ok=True)
     if name.endswith("d.tiff"):
-        depth = cornell.load_depth(path).copy()
-        k = data.draw(st.integers(1, 5), label="n pixels")
-        for _ in range(k):
-            r, c = data.draw(st.integers(0, depth.shape[0] - 1)), data.draw(st.integers(0, depth.shape[1] - 1))
-            depth[r, c] = data.draw(st.sampled_from(DEPTH_VALUES), label="depth value")
-        _fileio.write_float_tiff(out, depth)
+        return depth_value_mutation(data, path)
     elif name.endswith("mask.png"):
         mask = _fileio.read_label_png(path).copy()
         mask[data.draw(st.integers(0, mask.shape[0] - 1)), :] = data.draw(st.sampled_from([0, 1, 2, 7, 255, 65535]))

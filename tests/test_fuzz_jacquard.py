@@ -10,21 +10,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fuzz_mutations import Restore, Tally, fuzz_settings, mutated, quiet_opencv, run_loader, valid_grasps, valid_sample
+from fuzz_mutations import (Restore, Tally, depth_value_mutation, fuzz_settings, mutated, run_loader, tally_report,
+                            valid_grasps, valid_sample)
 from hypothesis import given
 from hypothesis import strategies as st
 
-from course_lib.datasets import _fileio, jacquard
+from course_lib.datasets import jacquard
 
 TALLY = Tally("jacquard")
-DEPTH_VALUES = [np.nan, np.inf, -np.inf, -1.0, -0.5, 0.0, 1e30, 5e29, 10.5, 2.0]
 
 
-@pytest.fixture(scope="module", autouse=True)
-def report():
-    quiet_opencv()
-    yield
-    print("\n" + TALLY.line())
+report = tally_report(TALLY)
 
 
 @pytest.fixture(scope="module")
@@ -48,18 +44,6 @@ def prefix(tmp_path_factory):
     return pre
 
 
-def _depth_values(data, path: Path) -> bytes:
-    depth = _fileio.read_float_tiff(path).copy()
-    for _ in range(data.draw(st.integers(1, 4))):
-        r, c = data.draw(st.integers(0, depth.shape[0] - 1)), data.draw(st.integers(0, depth.shape[1] - 1))
-        depth[r, c] = data.draw(st.sampled_from(DEPTH_VALUES), label="depth value")
-    out = path.with_name("_tmp.tiff")
-    _fileio.write_float_tiff(out, depth, overwrite=True)
-    new = out.read_bytes()
-    out.unlink()
-    return new
-
-
 @fuzz_settings(120)
 @given(data=st.data())
 def test_fuzz_load_sample(prefix, data):
@@ -67,7 +51,7 @@ def test_fuzz_load_sample(prefix, data):
     path = data.draw(st.sampled_from(files), label="file")
     kind = data.draw(st.sampled_from(["perfect", "stereo"]), label="depth kind")
     if path.suffix == ".tiff" and data.draw(st.booleans(), label="value mutation"):
-        new = _depth_values(data, path)
+        new = depth_value_mutation(data, path)
     else:
         new, _ = data.draw(mutated(path.read_bytes()), label="mutation")
     with Restore(path, new):

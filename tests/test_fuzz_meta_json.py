@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fuzz_mutations import Restore, Tally, fuzz_settings, mutated, run_loader, valid_sample
+from fuzz_mutations import Restore, Tally, fuzz_settings, mutated, run_loader, tally_report, valid_sample
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -38,11 +38,7 @@ JSON_VALUES = st.recursive(
 )
 
 
-@pytest.fixture(scope="module", autouse=True)
-def report():
-    yield
-    for t in TALLY.values():
-        print("\n" + t.line())
+report = tally_report(*TALLY.values())
 
 
 def _sample(seed, shape=(16, 20)):

@@ -7,29 +7,23 @@ value).  The loader must give events / samples meeting DESIGN's conventions
 ValueError / FileNotFoundError naming the mutated file.
 """
 
-from pathlib import Path
 
 import numpy as np
 import pytest
-from fuzz_mutations import Restore, Tally, fuzz_settings, mutated, quiet_opencv, run_loader, valid_sample
+from fuzz_mutations import (Restore, Tally, depth_value_mutation, fuzz_settings, mutated, run_loader, tally_report,
+                            valid_sample)
 from hypothesis import given
 from hypothesis import strategies as st
 
 from course_lib import checks
-from course_lib.datasets import _fileio, neurograsp
+from course_lib.datasets import neurograsp
 from course_lib.eventtypes import EVENT_DTYPE
 
 TALLY = {"events": Tally("neurograsp events"), "sequence": Tally("neurograsp sequence")}
 SHAPE = (10, 12)
-DEPTH_VALUES = [np.nan, np.inf, -1.0, 0.0, 1e30, 5e29, 10.5, 0.7]
 
 
-@pytest.fixture(scope="module", autouse=True)
-def report():
-    quiet_opencv()
-    yield
-    for t in TALLY.values():
-        print("\n" + t.line())
+report = tally_report(*TALLY.values())
 
 
 def _events(seed, n=60, t_max=30_000):
@@ -74,18 +68,6 @@ def test_fuzz_load_events(dirs, form, data):
         run_loader(TALLY["events"], path, lambda: neurograsp.load_events(path), _valid_events)
 
 
-def _depth_values(data, path: Path) -> bytes:
-    depth = _fileio.read_float_tiff(path).copy()
-    for _ in range(data.draw(st.integers(1, 4))):
-        depth[data.draw(st.integers(0, SHAPE[0] - 1)), data.draw(st.integers(0, SHAPE[1] - 1))] = data.draw(
-            st.sampled_from(DEPTH_VALUES), label="depth value")
-    out = path.with_name("_tmp.tiff")
-    _fileio.write_float_tiff(out, depth, overwrite=True)
-    new = out.read_bytes()
-    out.unlink()
-    return new
-
-
 def _valid_sequence(samples):
     for s in samples:
         valid_sample(s, keys=("rgb", "depth", "K", "grasps", "events", "t_window_us", "meta"))
@@ -102,7 +84,7 @@ def test_fuzz_load_sequence(dirs, data):
     files = sorted(p for p in root.rglob("*") if p.is_file() and not p.name.startswith("_"))
     path = data.draw(st.sampled_from(files), label="file")
     if path.suffix == ".tiff" and data.draw(st.booleans(), label="value mutation"):
-        new = _depth_values(data, path)
+        new = depth_value_mutation(data, path)
     else:
         new, _ = data.draw(mutated(path.read_bytes()), label="mutation")
     with Restore(path, new):

@@ -53,6 +53,10 @@ __all__ = [
     "rects_from_corners",
     "RECT_ANGLE_TOL_DEG",
     "RECT_SIDE_TOL",
+    "MIN_SIDE_PX",
+    "BUILD_GENERATOR",
+    "build_manifest",
+    "finish_command",
 ]
 
 
