@@ -488,16 +488,16 @@ def test_final_view_draws_prediction_and_gts(scene):
 
 
 def test_heatmap_strip_crops_each_angle_to_the_segment(scene):
-    """The box spans x 30..89, y 28..51; padded by 10 px: 80 x 44 px crops, magnified 200 // 80 = 2 times,
-    each under its title strip, 3 panels 4 px apart."""
+    """The box spans x 30..89, y 28..51; padded by 10 px: 80 x 44 px crops, magnified ceil(200 / 80) = 3 times
+    (to at least 200 px, wider than each title), each under its title strip, 3 panels 4 px apart."""
     mask = scene["objects"][0]["mask"]
     score = lambda g: np.sin(g[:, 4]) ** 2  # noqa: E731
     strip = V.heatmap_strip(score, scene, mask, angles_deg=(0, 45, 90), step_px=4, crop_px=10)
     title = drawing.title_height(V.CAPTION_SCALE) + 2
-    assert strip.shape == (title + 88, 3 * 160 + 2 * 4, 3)
-    panels = [strip[title:, k * 164:k * 164 + 160] for k in range(3)]
+    assert strip.shape == (title + 3 * 44, 3 * 240 + 2 * 4, 3)
+    panels = [strip[title:, k * 244:k * 244 + 240] for k in range(3)]
     assert not np.array_equal(panels[0], panels[2])
-    assert np.array_equal(panels[0][::2, ::2], panels[0][1::2, 1::2])  # pixels repeated, not resampled
+    assert np.array_equal(panels[0][::3, ::3], panels[0][2::3, 2::3])  # pixels repeated, not resampled
     full = V.heatmap_strip(score, scene, mask, angles_deg=[90], step_px=4, crop_px=None)
-    zoom = max(1, 200 // scene["rgb"].shape[1])
+    zoom = -(-200 // scene["rgb"].shape[1]) if scene["rgb"].shape[1] < 200 else 1
     assert full.shape == (title + zoom * scene["rgb"].shape[0], zoom * scene["rgb"].shape[1], 3)

@@ -264,9 +264,9 @@ def heatmap_strip(detector, sample: dict, segment, angles_deg=(0, 45, 90, 135), 
 
     Arguments as :func:`heatmap_view`, with ``angles_deg`` (degrees) for
     the angle.  crop_px: each map is cropped to the segment's bounding box
-    padded by this many pixels (None: the whole image), and a crop narrower
-    than 100 px magnified (pixels repeated ``200 // width`` times); each is
-    titled above.  For a detector the
+    padded by this many pixels (None: the whole image); a crop narrower than
+    200 px or than its title is magnified by repeating its pixels, the
+    smallest whole factor that reaches both; each is titled above.  For a detector the
     sample's channels are computed once for all the angles.
     Returns (H', W', 3) uint8.
     """
@@ -283,13 +283,15 @@ def heatmap_strip(detector, sample: dict, segment, angles_deg=(0, 45, 90, 135), 
     else:
         y0, y1 = max(int(ys.min()) - crop_px, 0), min(int(ys.max()) + crop_px + 1, shape[0])
         x0, x1 = max(int(xs.min()) - crop_px, 0), min(int(xs.max()) + crop_px + 1, shape[1])
-    zoom = max(1, 200 // max(x1 - x0, 1))  # small crops magnified (pixels repeated), so the titles stay legible
-    panels = []
+    maps, titles = [], []
     for a in angles:
         img, cand = _heatmap_image(detector, sample, segment, a, w, h, step_px, net, channels, alpha)
-        best = f", best {cand[:, 5].max():.2f}" if len(cand) else ", nothing fits"
-        panels.append(with_title(zoom_image(img[y0:y1, x0:x1], zoom), f"{a:g} deg{best}", CAPTION_SCALE))
-    return viz.side_by_side(*panels, pad=4)
+        maps.append(img[y0:y1, x0:x1])
+        titles.append(f"{a:g} deg, best {cand[:, 5].max():.2f}" if len(cand) else f"{a:g} deg, nothing fits")
+    # small crops magnified (pixels repeated), to at least 200 px and to their title's width
+    need = max(200, max(cv2.getTextSize(t, cv2.FONT_HERSHEY_SIMPLEX, CAPTION_SCALE, 1)[0][0] + 6 for t in titles))
+    zoom = max(1, -(-need // max(x1 - x0, 1))) if x1 - x0 < need else 1
+    return viz.side_by_side(*[with_title(zoom_image(m, zoom), t, CAPTION_SCALE) for m, t in zip(maps, titles)], pad=4)
 
 
 def segment_classes(segments, sample: dict) -> list[str | None]:
