@@ -1,7 +1,7 @@
 """The Lenz-style detector (course_lib.lenz): top-1 accuracy, network evaluations and time per image.
 
 Data: the held-out scenes of data/generated/small (data/tiny if it is
-missing; ``--quick``: the first 8 of them), split object-wise with ``course_lib.lenz.detector.split_scenes``
+missing; ``--quick``: the first 8 of them), split object-wise with ``course_lib.lenz.training.split_scenes``
 (seed printed; synthetic objects are unique per scene, so the split is in
 effect image-wise).  Only test scenes with at least one positive grasp are
 scored (no detector can be right on the others).  Metric: the rectangle
@@ -63,14 +63,15 @@ def _threads(n: int) -> None:
 
 
 def _accuracy(det, samples, search: str, seed: int = 0) -> dict:
-    from course_lib.lenz.detector import evaluate_detector
+    from course_lib.lenz.evaluation import evaluate_detector
 
     return evaluate_detector(det, samples, search=search, seed=seed)
 
 
 def run(quick: bool = False, seed: int = SEED) -> list[Row]:
     from course_lib.baselines import MaskCentreBaseline
-    from course_lib.lenz.detector import DEFAULT_CHECKPOINT, LenzDetector, split_scenes, train_lenz
+    from course_lib.lenz.detector import DEFAULT_CHECKPOINT, LenzDetector
+    from course_lib.lenz.training import split_scenes, train_lenz
     from course_lib.metrics import evaluate
 
     _threads(1)

@@ -24,6 +24,11 @@ everywhere:
 * An existing checkpoint file is never replaced unless ``overwrite=True`` (or
   ``resume=True``, which continues it).
 
+Every course checkpoint file is read and written here too (:func:`read_state`,
+:func:`write_state`: integrity, finiteness, clear errors), so the module is
+longer than 500 lines: the loop's resume and the detectors' files are one
+contract, and splitting them would put the checks in two places.
+
 >>> import torch
 >>> model = torch.nn.Linear(2, 1)
 >>> x = torch.randn(64, 2, generator=torch.Generator().manual_seed(0))

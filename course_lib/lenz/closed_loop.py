@@ -27,6 +27,10 @@ GraspLab's own additions, not in either paper:
 * the **completion round** (``n_complete``) and the neighbourhood vote it
   feeds (``course_lib.lenz.vote``).
 
+(Over 500 lines: the loop's steps and the small pieces they use -- angles
+on a circle, shape seeds, clustering, the mixture, the grid cells -- are
+one idea, kept together so the loop reads top to bottom.)
+
 >>> mask = np.zeros((120, 160), bool); mask[50:70, 40:120] = True    # a bar, 80 x 20 px
 >>> def score(g):       # prefers openings across the bar (theta near 90 deg), 28 px wide
 ...     return np.exp(-np.cos(g[:, 4]) ** 2 - ((g[:, 2] - 28) / 10) ** 2)

@@ -45,6 +45,10 @@ entries inside the rectangle are filled with their channel's mean valid
 value (for figures and a neutral feature), while the mask keeps marking them
 invalid for the whitening.  Lenz's normals are turned into the gripper frame.
 
+(Over 500 lines: the channels and the warp share one table of channel
+roles -- which are depth, which are normals, which are derived from the
+depth -- and the warp's steps are small named helpers below it.)
+
 >>> rgb = np.zeros((40, 50, 3), np.uint8); rgb[:, 25:] = 255     # dark left, white right
 >>> depth = np.full((40, 50), 0.7, np.float32)
 >>> K = np.array([[300.0, 0, 25], [0, 300.0, 20], [0, 0, 1]])

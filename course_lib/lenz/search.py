@@ -29,6 +29,9 @@ Every search returns a :class:`SearchResult`: the scored rectangles best
 first, as (K, 6) ``[x, y, w, h, theta, score]``, the segment each came
 from, and the evaluation counts.
 
+(Over 500 lines because the grid, its argument checks and the result type
+are shared by both searches here and by the closed loop: one home for them.)
+
 >>> mask = np.zeros((120, 160), bool); mask[50:70, 40:120] = True    # a bar, 80 x 20 px
 >>> cands = sliding_window_candidates([mask], mask.shape)
 >>> cands.shape[1], bool((cands[:, 2] >= cands[:, 3]).all())
@@ -444,8 +447,9 @@ def _candidate_args(candidates, segment):
 
 
 def ranked_result(g, p, seg, method, evaluations, vote_step_px, top_k=None, small_vote=None, **extra) -> SearchResult:
-    """Rank rectangles by probability, or by their neighbourhood vote when vote_step_px is set
-    (averaged with ``small_vote`` when that is given)."""
+    """A :class:`SearchResult` of scored rectangles, ranked by probability, or by their neighbourhood
+    vote when vote_step_px is set (averaged with ``small_vote`` when that is given); ties by the
+    probability; the best ``top_k`` (None: all).  ``extra`` goes to the SearchResult (history, ...)."""
     score = p if vote_step_px is None else neighbourhood_vote(g, p, vote_step_px)
     if vote_step_px is not None and small_vote is not None:
         score = 0.5 * (score + small_vote)
@@ -464,8 +468,9 @@ def exhaustive_search(candidates, score_fn: Callable, segment=None, top_k: int |
     ``(M, 5) -> (M,)`` probabilities (called once, on all of them).
     segment: (N,) segment index of each candidate, or None.  top_k: keep
     the best k rows (None: all).  vote_step_px: rank the best ``n_vote`` by
-    their :func:`neighbourhood_vote` on a grid of this step (None: by
-    probability, Lenz's arg-max).  ``evaluations == {'score': N}``.
+    their :func:`neighbourhood_vote` on a grid of this step (GraspLab's
+    addition; None: by probability, Lenz's arg-max).
+    ``evaluations == {'score': N}``.
 
     >>> r = exhaustive_search([[5, 5, 4, 2, 0.0], [6, 5, 4, 2, 0.0]], lambda g: g[:, 0] / 10)
     >>> r.grasps[:, 5].tolist(), r.n_evaluations
@@ -481,6 +486,9 @@ def exhaustive_search(candidates, score_fn: Callable, segment=None, top_k: int |
 
 def rank(grasps, probability, segment=None, vote_step_px: float | None = None, small_vote=None):
     """Rank scored rectangles: by probability, or by their :func:`neighbourhood_vote` among themselves.
+
+    By probability is Lenz's arg-max; the vote (and the mean with the small
+    network's vote) is GraspLab's addition (``course_lib.lenz.vote``).
 
     grasps: (K, 5); probability: (K,); segment: (K,) or None.
     small_vote: (K,) or None; with ``vote_step_px``, a second vote for each
@@ -531,6 +539,7 @@ def cascade_search(candidates, score_small: Callable, score_large: Callable, seg
 
     candidates: (N, 5).  score_small, score_large: ``(M, 5) -> (M,)``
     probabilities.  segment: (N,) segment index per candidate, or None.
+    Lenz's cascade is the two stages; the votes are GraspLab's addition.
     vote_step_px: rank the re-scored finalists by their
     :func:`neighbourhood_vote` on a grid of this step, where cells outside
     the finalists count 0 (None: by the large network's probability,

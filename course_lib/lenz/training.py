@@ -26,6 +26,9 @@ Every stage draws from a seed derived from ``(seed, stage, ...)``
 (:func:`derived_seed`), so a run with the same seed gives the same weights
 (on the same number of torch threads).
 
+(Over 500 lines: seven stages, each with its contract in a docstring, and
+the recipe that calls them; they share one settings object.)
+
 >>> from course_lib.datasets import load
 >>> P, M = pretraining_patches([load('tiny')[0]], size=12, n_labelled=4, n_unlabelled=4)
 >>> P.shape[1:], M.dtype
@@ -379,28 +382,28 @@ def train_lenz(
     train_samples,
     *,
     val_samples=None,
-    kind: str = "lenz",
-    size: int = 24,
-    small_sizes: Sequence[int] = SIZES["small"],
-    large_sizes: Sequence[int] = SIZES["large"],
-    pretrain: bool = True,
-    structured: bool = True,
-    mask_scaling: bool = True,
-    n_random: int = 48,
-    n_jitter: int = 2,
-    near_misses: bool = True,
-    n_unlabelled: int = 16,
-    max_pretrain_patches: int = 20_000,
-    pretrain_epochs: int = 6,
-    finetune_epochs: int = 8,
-    hard_negative_rounds: int = 0,
-    hard_negative_scenes: int = 100,
-    hard_negative_epochs: int = 6,
-    batch_size: int = 256,
-    label_smoothing: float = 0.0,
+    kind: str = LenzRecipe.kind,
+    size: int = LenzRecipe.size,
+    small_sizes: Sequence[int] = LenzRecipe.small_sizes,
+    large_sizes: Sequence[int] = LenzRecipe.large_sizes,
+    pretrain: bool = LenzRecipe.pretrain,
+    structured: bool = LenzRecipe.structured,
+    mask_scaling: bool = LenzRecipe.mask_scaling,
+    n_random: int = LenzRecipe.n_random,
+    n_jitter: int = LenzRecipe.n_jitter,
+    near_misses: bool = LenzRecipe.near_misses,
+    n_unlabelled: int = LenzRecipe.n_unlabelled,
+    max_pretrain_patches: int = LenzRecipe.max_pretrain_patches,
+    pretrain_epochs: int = LenzRecipe.pretrain_epochs,
+    finetune_epochs: int = LenzRecipe.finetune_epochs,
+    hard_negative_rounds: int = LenzRecipe.hard_negative_rounds,
+    hard_negative_scenes: int = LenzRecipe.hard_negative_scenes,
+    hard_negative_epochs: int = LenzRecipe.hard_negative_epochs,
+    batch_size: int = LenzRecipe.batch_size,
+    label_smoothing: float = LenzRecipe.label_smoothing,
     search: dict | None = None,
-    seed: int = 0,
-    progress: bool = True,
+    seed: int = LenzRecipe.seed,
+    progress: bool = LenzRecipe.progress,
     log=None,
 ) -> LenzDetector:
     """Train a :class:`LenzDetector` on RGB-D samples with grasp labels: the stages of the module docstring.
