@@ -553,6 +553,21 @@ def test_a_foreign_folder_where_build_stages_its_files_is_left_alone(tmp_path):
     assert (theirs / "draft.txt").read_text() == "mine" and not (tmp_path / "set").exists()
 
 
+def test_check_build_raises_what_build_would_and_writes_nothing(tmp_path):
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "manifest.json").write_text("{}")
+    for kwargs in (dict(out_dir=mine, size=1, overwrite=True), dict(out_dir=tmp_path / "x", size=10**20),
+                   dict(out_dir=tmp_path / "x", size=1, sequences=-1)):
+        with pytest.raises(ValueError) as checked:
+            sy.check_build(**kwargs)
+        with pytest.raises(ValueError) as built:
+            sy.build(**kwargs, progress=False)
+        assert str(checked.value) == str(built.value)
+    assert sy.check_build(tmp_path / "new", "tiny") is None
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["mine"]
+
+
 def test_a_malformed_grasplab_manifest_is_refused_and_nothing_is_deleted(tmp_path):
     root = sy.build(tmp_path / "s", 1, seed=0, progress=False)
     doc = _manifest(root)

@@ -66,7 +66,7 @@ the encodings' t0/t1, ``neurograsp.load_sequence``).
 from course_lib.datasets.synthetic.arguments import SCENE_DEFAULTS, SHAPES
 from course_lib.datasets.synthetic.builder import (BUILD_SIZES, MAX_SCENES, MAX_SEQUENCES, SEQUENCE_COUNTS,
                                                    SEQUENCE_EMULATOR, SEQUENCE_FRAMES, SEQUENCE_SEED_OFFSET, build,
-                                                   sequence_folder)
+                                                   check_build, sequence_folder)
 from course_lib.datasets.synthetic.events import (EVENT_RATE_HZ, EVENT_SPEED_MM_S, EVENT_WARMUP_MS, EVENT_WINDOW_MS,
                                                   SEQUENCE_RGB_RATE_HZ, render_event_sample, render_event_sequence)
 from course_lib.datasets.synthetic.labels import ANGLE_JITTER_RAD, FINGER_M
@@ -80,6 +80,6 @@ __all__ = ["render_scene", "render_sequence", "render_event_sample", "render_eve
            "SHAPES", "BUILD_SIZES", "SEQUENCE_COUNTS", "scene_seed"]
 
 # also importable from here, as before the split into modules: sequence_folder, SCENE_DEFAULTS and the constants
-_ALSO = (sequence_folder, SCENE_DEFAULTS, MAX_SCENES, MAX_SEQUENCES, SEQUENCE_EMULATOR, SEQUENCE_FRAMES,
+_ALSO = (check_build, sequence_folder, SCENE_DEFAULTS, MAX_SCENES, MAX_SEQUENCES, SEQUENCE_EMULATOR, SEQUENCE_FRAMES,
          SEQUENCE_SEED_OFFSET, EVENT_RATE_HZ, EVENT_SPEED_MM_S, EVENT_WARMUP_MS, EVENT_WINDOW_MS, SEQUENCE_RGB_RATE_HZ,
          ANGLE_JITTER_RAD, FINGER_M, LAYOUT_SIZED, DARK_ALBEDO, F_DAVIS_PX, GENERATOR, VERSION, SEED_STRIDE)

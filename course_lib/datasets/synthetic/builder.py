@@ -41,7 +41,7 @@ from course_lib.datasets.synthetic.manifest import (COMPLETE, INCOMPLETE, MANIFE
 from course_lib.datasets.synthetic.scene import GENERATOR, VERSION, render_scene
 from course_lib.datasets.synthetic.seeds import CONDITIONS, SEED_STRIDE, scene_seed, stream
 
-__all__ = ["build", "sequence_folder", "BUILD_SIZES", "SEQUENCE_COUNTS", "SEQUENCE_FRAMES", "SEQUENCE_SEED_OFFSET",
+__all__ = ["build", "check_build", "sequence_folder", "BUILD_SIZES", "SEQUENCE_COUNTS", "SEQUENCE_FRAMES", "SEQUENCE_SEED_OFFSET",
            "SEQUENCE_EMULATOR", "MAX_SCENES", "MAX_SEQUENCES"]
 
 BUILD_SIZES = {"tiny": 32, "small": 1000, "full": 8753}  # 'full' is the size of the NeuroGrasp set
@@ -340,6 +340,21 @@ def _write_sequences(out: Path, staging: Path, entries: list, previous: dict, re
         if resume and old == entry and _sequence_done(out / entry["path"], entry):
             continue
         _write_sequence(out, staging, entry, old)
+
+
+def check_build(out_dir, size, seed: int = 0, overwrite: bool = False, sequences=None) -> None:
+    """Raise the ValueError that ``build`` with these arguments would raise before writing anything, else None.
+
+    For a command line that checks its arguments before it prints a banner; it writes nothing.
+
+    >>> import tempfile
+    >>> check_build(tempfile.mkdtemp(), 10**20)  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    ValueError: size: expected an integer in [1, 100000], got 100000000000000000000 (size is one of ...
+    """
+    n, size_name, seed, sequences = _check_request(size, seed, sequences)
+    _plan(Path(out_dir), n, size_name, seed, sequences, overwrite)
 
 
 def build(out_dir, size, seed: int = 0, overwrite: bool = False, resume: bool = True, progress: bool = True,
