@@ -33,3 +33,16 @@ def test_a_tiny_sequence_emulates_again_from_its_seed():
                                      emulator=entry["emulator"], shadows=entry["shadows"])["events"]
     assert len(stored) > 0
     assert np.array_equal(stored, again[again["t"] <= stored["t"].max()]), REBUILD
+
+
+def test_the_tiny_manifest_is_what_build_writes_today(tmp_path):
+    """The committed manifest, byte for byte, is the one ``build('data/tiny', 'tiny', seed=0)`` writes when it
+    finishes (so the format marker and ``"status": "complete"`` that ``datasets.load`` checks are current)."""
+    from course_lib.datasets.synthetic import builder, manifest
+
+    n, name = sy.BUILD_SIZES["tiny"], "tiny"
+    doc = builder._new_manifest(n, name, 0, builder._scene_entries(0, n),
+                                builder._sequence_entries(0, sy.SEQUENCE_COUNTS["tiny"], name))
+    manifest.write_manifest(tmp_path, manifest.with_status(doc, manifest.COMPLETE))
+    assert manifest.is_complete(_manifest())
+    assert (TINY / "manifest.json").read_bytes() == (tmp_path / "manifest.json").read_bytes(), REBUILD
