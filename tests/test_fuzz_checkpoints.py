@@ -73,10 +73,20 @@ def small_detector(scene):
     groups = feature_groups(stats)
 
     def stack(seed):
-        return [SparseAutoencoder(stats.n_features, 8, groups=groups, patch_size=12, seed=seed),
+        return [SparseAutoencoder(stats.n_features, 8, groups=groups, patch_size=12, seed=seed,
+                                  modality_names=list(stats.modality_names)),
                 SparseAutoencoder(8, 8, decoder="sigmoid", seed=seed + 1)]
 
     return LenzDetector(stats, GraspScorer(stack(0)), GraspScorer(stack(2)), info={"made": "fuzz"})
+
+
+def test_state_is_a_copy(small_detector):
+    state = small_detector.state()
+    state["search"]["widths_px"].append(99.0)
+    state["small"]["layers"][0]["modality_names"].append("extra")
+    state["info"]["made"] = "changed"
+    assert 99.0 not in small_detector.search["widths_px"] and small_detector.info["made"] == "fuzz"
+    assert "extra" not in small_detector.small.layers[0].modality_names
 
 
 @pytest.fixture(scope="module")
@@ -184,7 +194,7 @@ def _mutate(state, data):
 @fuzz(80)
 @given(data=st.data())
 def test_changed_shapes_and_configs(small_detector, scene, tmp_path_factory, data):
-    state = small_detector.state()
+    state = small_detector.state()  # a copy: the mutations below must not reach the detector
     for _ in range(data.draw(st.integers(1, 3), "changes")):
         _mutate(state, data)
     path = tmp_path_factory.mktemp("m") / "changed.pt"

@@ -73,6 +73,7 @@ tensor's shape are checked, and a bad file is a ValueError naming it.
 
 from __future__ import annotations
 
+import copy
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -378,12 +379,13 @@ class LenzDetector:
     # --- checkpoints -----------------------------------------------------------
 
     def state(self) -> dict:
-        """The detector as plain values and tensors (``torch.load(weights_only=True)``-safe)."""
+        """The detector as plain values and tensors (``torch.load(weights_only=True)``-safe), a copy:
+        changing it does not change the detector."""
         return {
             "format": _FORMAT, "version": _VERSION, "kind": self.kind, "size": self.size,
             "mask_scaling": self.mask_scaling, "whitening": self.whitening.to_state(),
             "small": scorer_state(self.small), "large": scorer_state(self.large),
-            "search": dict(self.search), "info": dict(self.info),
+            "search": copy.deepcopy(self.search), "info": copy.deepcopy(self.info),
         }
 
     @classmethod

@@ -420,10 +420,12 @@ class SparseAutoencoder(nn.Module):
             "n_in": self.n_in, "n_hidden": self.n_hidden, "decoder": self.decoder,
             "decoder_bias": self.decoder_bias is not None,
             "groups": None if self.groups is None else self.groups.tolist(),
-            "modality_names": self.modality_names, "sparsity": self.sparsity,
+            "modality_names": None if self.modality_names is None else list(self.modality_names),
+            "sparsity": self.sparsity,
             "weight_decay_l1": self.weight_decay_l1, "structured": self.structured,
             "structured_weight": self.structured_weight, "sharpness": self.sharpness,
-            "modality_weights": self.modality_weights, "share_filters": self.share_filters,
+            "modality_weights": None if self.modality_weights is None else list(self.modality_weights),
+            "share_filters": self.share_filters,
             "patch_size": self.patch_size, "eps": self.eps,
         }
 
