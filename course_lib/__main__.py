@@ -116,23 +116,13 @@ def _check_writable(path: Path, overwrite: bool) -> None:
         raise ValueError(f"--out: cannot write {path} ({err.strerror or err}); choose another path") from None
 
 
-def _check_build_folder(target: Path) -> None:
-    """Refuse, before any work, a --out that is a file or a folder holding files GraspLab did not build."""
-    if target.exists() and not target.is_dir():
-        raise ValueError(f"--out: {target} is a file, not a folder")
-    if target.is_dir() and any(target.iterdir()) and not (target / "manifest.json").is_file():
-        raise ValueError(f"--out: {target} holds files that are not a GraspLab build (no manifest.json); "
-                         "data writes only into a new or empty folder or over its own build (--overwrite "
-                         "never replaces other files)")
-
-
 # ----------------------------------------------------------------------------- commands
 def _cmd_data(args: argparse.Namespace) -> int:
     from course_lib.datasets import synthetic
 
     out = Path(args.out)
     target = out / args.size if isinstance(args.size, str) else out
-    _check_build_folder(target)
+    synthetic.check_build(target, args.size, seed=args.seed, overwrite=args.overwrite, sequences=args.sequences)
     print(f"building the {str(args.size)!r} synthetic set into {target} (seed {args.seed})")
     synthetic.build(target, args.size, seed=args.seed, overwrite=args.overwrite, progress=not args.no_progress,
                     sequences=args.sequences)
