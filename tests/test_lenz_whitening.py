@@ -263,3 +263,197 @@ def test_end_to_end_on_synthetic_scenes(kind):
     assert X.shape == (len(batches[2][0]), c * 576) and np.all(np.isfinite(X))
     assert np.all(X[~V] == 0) and V.any()
     assert feature_groups(stats).shape == (c * 576,)
+
+
+# ----------------------------------------------------------------------------- found by mutation testing
+# (`make mutants MUTANTS=whitening`): each test below fails on at least one mutant the tests above let live.
+LENZ_NAMES, LENZ_GROUPS = channel_layout("lenz")
+LENZ_MODALITIES = ("depth", "colour YUV", "normals")
+
+
+def _stats(**changes):
+    """A valid 1 x 1 Lenz WhiteningStats, with ``changes`` applied to its arguments."""
+    args = dict(kind="lenz", size=1, channel_names=LENZ_NAMES, channel_groups=LENZ_GROUPS,
+                modality_names=LENZ_MODALITIES, feature_mean=np.zeros(7), channel_scale=np.ones(7),
+                per_patch_channels=(0,))
+    return WhiteningStats(**{**args, **changes})
+
+
+def test_stats_accept_plain_values_and_store_arrays_of_the_right_dtype_and_shape():
+    s = _stats(channel_groups=[[float(g)] for g in LENZ_GROUPS], feature_mean=[[0.5]] * 7,
+               channel_scale=np.ones((7, 1), np.float64), channel_names=[np.str_(n) for n in LENZ_NAMES],
+               modality_names=list(LENZ_MODALITIES), per_patch_channels=[np.int64(0)])
+    assert s.channel_groups.dtype == np.int64 and s.channel_groups.shape == (7,)
+    assert s.feature_mean.dtype == np.float32 and s.feature_mean.shape == (7,)
+    assert s.channel_scale.dtype == np.float32 and s.channel_scale.shape == (7,)
+    assert s.channel_names == LENZ_NAMES and s.modality_names == LENZ_MODALITIES
+    assert all(type(n) is str for n in s.channel_names + s.modality_names)
+    assert s.per_patch_channels == (0,) and s.size == 1 and s.min_visible == 0.6
+
+
+@pytest.mark.parametrize("changes, message", [
+    (dict(kind="rgbd"), "kind: expected 'lenz' or 'wang', got 'rgbd'"),
+    (dict(size=0, feature_mean=np.zeros(0)), "size: expected a positive patch side, got 0"),
+    (dict(channel_groups=LENZ_GROUPS[:6]), r"channel_groups: expected 7 groups, got shape \(6,\)"),
+    (dict(channel_groups=[0, 1, 1, 1, 2, 2, 3]), "channel_groups: every group must index modality_names"),
+    (dict(channel_groups=[0, 1, 1, 1, 2, 2, -1]), "channel_groups: every group must index modality_names"),
+    (dict(feature_mean=np.zeros(8)), r"feature_mean: expected shape \(7,\), got \(8,\)"),
+    (dict(channel_scale=[1.0] * 6 + [0.0]), "channel_scale: expected 7 positive values"),
+    (dict(feature_mean=[0.0] * 6 + [np.inf]), "feature_mean, channel_scale: must be finite"),
+    (dict(per_patch_channels=(7,)), r"per_patch_channels: \(7,\) must index the 7 channels"),
+    (dict(per_patch_channels=(-1,)), r"per_patch_channels: \(-1,\) must index the 7 channels"),
+    (dict(min_patch_std=0.0), r"min_patch_std must be > 0 and min_visible in \(0, 1\]"),
+    (dict(min_visible=0.0), r"min_patch_std must be > 0 and min_visible in \(0, 1\]"),
+    (dict(min_visible=1.5), r"min_patch_std must be > 0 and min_visible in \(0, 1\]"),
+])
+def test_stats_refuse_each_bad_field_with_its_message(changes, message):
+    with pytest.raises(ValueError, match="^" + message):
+        _stats(**changes)
+
+
+def test_stats_accept_the_edges_of_each_range():
+    """size 1, min_visible exactly 1, a group index just below len(modality_names), channel C - 1."""
+    s = _stats(min_visible=1.0, per_patch_channels=(6,), channel_groups=[0, 1, 1, 1, 2, 2, 2])
+    assert s.min_visible == 1.0 and s.per_patch_channels == (6,) and s.n_features == 7
+
+
+def test_state_carries_its_version_and_refuses_another():
+    state = _stats().to_state()
+    assert state["version"] == 1
+    assert WhiteningStats.from_state({k: v for k, v in state.items() if k != "version"}).kind == "lenz"
+    with pytest.raises(ValueError, match=r"^state\['version'\]: expected 1, got 2$"):
+        WhiteningStats.from_state(dict(state, version=2))
+    with pytest.raises(ValueError, match="got list"):
+        WhiteningStats.from_state([1, 2])
+
+
+def test_state_from_tensors_that_need_grad_and_numpy_scalars():
+    """Tensors are detached before numpy sees them; the floors come back as Python floats."""
+    torch = pytest.importorskip("torch")
+    state = _stats().to_state()
+    state["feature_mean"] = torch.zeros(7, requires_grad=True)
+    state["channel_scale"] = torch.ones(7, requires_grad=True)
+    state["min_patch_std"], state["min_visible"] = np.float64(0.02), np.float32(0.5)
+    s = WhiteningStats.from_state(state)
+    assert s.feature_mean.dtype == np.float32 and np.all(s.channel_scale == 1)
+    assert type(s.min_patch_std) is float and s.min_patch_std == 0.02
+    assert type(s.min_visible) is float and s.min_visible == 0.5
+
+
+def test_wang_state_round_trip_with_no_per_patch_channel():
+    rng = np.random.default_rng(20)
+    P, M = _random_batch(rng, 6, "wang", size=2)
+    s = fit_whitening(P, M, kind="wang")
+    t = WhiteningStats.from_state(json.loads(json.dumps(s.to_state())))
+    assert t.per_patch_channels == () and t.kind == "wang"
+    np.testing.assert_array_equal(t.feature_mean, s.feature_mean)
+
+
+def test_shape_and_dtype_checks_say_what_they_got():
+    rng = np.random.default_rng(21)
+    P, M = _random_batch(rng, 3)
+    stats = fit_whitening(P, M)
+    for bad in (P[:, :, :, :3], P[0]):
+        with pytest.raises(ValueError, match=r"^patches: expected an \(N, C, S, S\) batch, got shape"):
+            whiten(bad, np.ones(bad.shape, bool), stats)
+    with pytest.raises(ValueError, match=r"^patches: expected an \(N, C, S, S\) batch"):
+        whiten(P[:, :0], M[:, :0], stats)
+    with pytest.raises(ValueError, match="^patches: expected a numeric array, got dtype <U"):
+        whiten(P.astype(str), M, stats)
+    with pytest.raises(ValueError, match="^patches: the statistics are for 7 channels, the patches have 6$"):
+        whiten(P[:, :6], M[:, :6], stats)
+    with pytest.raises(ValueError, match=r"^patches: the statistics are for 4 x 4 patches, got 3 x 3$"):
+        whiten(P[:, :, :3, :3], M[:, :, :3, :3], stats)
+    with pytest.raises(ValueError, match=r"^patches: a valid \(unmasked\) entry is NaN or inf$"):
+        whiten(np.full(P.shape, np.inf, np.float32), M | True, stats)
+    with pytest.raises(ValueError, match="^stats: expected WhiteningStats .*, got dict$"):
+        whiten(P, M, stats.to_state())
+    # integer patches are numeric: accepted, and whitened as their float values
+    Pi = np.round(P * 10).astype(np.int16)
+    np.testing.assert_array_equal(whiten(Pi, M, stats)[0], whiten(Pi.astype(np.float32), M, stats)[0])
+
+
+def test_one_channel_and_one_pixel_patches_pass_the_shape_check():
+    from course_lib.lenz import whitening
+
+    p, m = whitening._check_shapes(np.zeros((2, 1, 1, 1)), np.ones((2, 1, 1, 1), bool))
+    assert p.shape == (2, 1, 1, 1) and m.dtype == bool
+
+
+def test_fit_on_one_patch_of_one_pixel_keeps_the_floors_it_was_given():
+    P = np.arange(7, dtype=np.float32).reshape(1, 7, 1, 1)
+    s = fit_whitening(P, np.ones(P.shape, bool), min_depth_std_m=0.02, min_visible=0.5, per_patch_channels=[0])
+    assert s.size == 1 and s.n_fit == 1 and s.min_patch_std == 0.02 and s.min_visible == 0.5
+    assert s.per_patch_channels == (0,)
+    np.testing.assert_array_equal(s.feature_mean, [0, 1, 2, 3, 4, 5, 6])  # depth: one valid entry -> 0
+    np.testing.assert_array_equal(feature_groups("lenz", 1), LENZ_GROUPS)
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(per_patch_channels="depth"), "^per_patch_channels: expected channel indices or 'auto', got 'depth'$"),
+    (dict(per_patch_channels=["a"]), r"^per_patch_channels: expected channel indices, got \['a'\]$"),
+    (dict(per_patch_channels=[7]), r"^per_patch_channels: \(7,\) must index the 7 channels$"),
+    (dict(per_patch_channels=[-1]), r"^per_patch_channels: \(-1,\) must index the 7 channels$"),
+    (dict(min_visible=0), "^min_visible: expected a fraction in \\(0, 1\\], got 0$"),
+    (dict(min_visible=1.01), "^min_visible: expected a fraction in \\(0, 1\\], got 1.01$"),
+])
+def test_fit_refuses_bad_options_with_their_message(kwargs, message):
+    rng = np.random.default_rng(22)
+    P, M = _random_batch(rng, 3)
+    with pytest.raises(ValueError, match=message):
+        fit_whitening(P, M, **kwargs)
+
+
+def test_fit_refuses_an_empty_batch_and_accepts_min_visible_one():
+    P = np.zeros((0, 7, 2, 2), np.float32)
+    with pytest.raises(ValueError, match="^patches: need at least one training patch$"):
+        fit_whitening(P, np.ones(P.shape, bool))
+    rng = np.random.default_rng(23)
+    P, M = _random_batch(rng, 3)
+    assert fit_whitening(P, M, min_visible=1).min_visible == 1.0
+
+
+@pytest.mark.parametrize("kind", ["lenz", "wang"])
+def test_means_count_only_valid_entries_and_unseen_ones_are_zero(kind):
+    """Masked entries hold 1e6: a feature seen once has that one value as its mean (Lenz), a channel
+    seen once its value (Wang); a feature or channel never valid has mean 0 and scale 1, without a
+    division warning (RuntimeWarnings are errors in course_lib)."""
+    c = len(channel_layout(kind)[0])
+    P = np.full((3, c, 2, 2), 1e6, np.float32)
+    M = np.zeros(P.shape, bool)
+    P[:, 1], M[:, 1] = 2.0, True  # channel 1 valid everywhere, value 2
+    P[0, 2, 0, 0], M[0, 2, 0, 0] = 5.0, True  # channel 2: one valid entry, in one patch
+    s = fit_whitening(P, M, kind=kind, per_patch_channels=())
+    mean = s.feature_mean.reshape(c, 4)
+    np.testing.assert_array_equal(mean[1], 2.0)
+    if kind == "lenz":
+        np.testing.assert_array_equal(mean[2], [5.0, 0.0, 0.0, 0.0])
+    else:
+        np.testing.assert_array_equal(mean[2], 5.0)
+    np.testing.assert_array_equal(mean[3:], 0.0)  # never valid
+    np.testing.assert_array_equal(s.channel_scale[3:], 1.0)
+    X, V = whiten(P, M, s)
+    assert np.all(X[~V] == 0) and np.all(np.isfinite(X))
+
+
+def test_depth_normalisation_of_a_patch_with_one_or_no_valid_depth():
+    """One valid depth entry: its deviation from its own mean is 0; no valid entry: all zero, no warning."""
+    rng = np.random.default_rng(24)
+    P, _ = _random_batch(rng, 4)
+    M = np.ones(P.shape, bool)
+    M[0, 0] = False
+    M[0, 0, 1, 1] = True          # patch 0: one valid depth entry
+    M[1, 0] = False               # patch 1: none
+    from course_lib.lenz.whitening import patch_depth_normalise
+
+    x = np.where(M, P, 0).reshape(4, 7, 16).astype(np.float32)
+    patch_depth_normalise(x, M.reshape(4, 7, 16), [0], 0.01)
+    np.testing.assert_array_equal(x[0, 0], 0.0)
+    np.testing.assert_array_equal(x[1, 0], 0.0)
+    assert np.abs(x[2, 0]).max() > 0.5  # a patch with many valid depths is normalised
+
+
+def test_feature_groups_of_one_pixel_patches():
+    np.testing.assert_array_equal(feature_groups("wang", 1), channel_layout("wang")[1])
+    with pytest.raises(ValueError, match="^size: expected a positive patch side, got 0$"):
+        feature_groups("wang", 0)
