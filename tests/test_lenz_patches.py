@@ -430,3 +430,34 @@ def test_bad_input_names_the_argument(kwargs, match):
     args.update(kwargs)
     with pytest.raises(ValueError, match=match):
         extract_patches(**args)
+
+
+def test_channels_follow_the_one_depth_rule_and_name_the_argument():
+    """course_lib.checks.check_depth: 0.0 is missing, NaN / negative / beyond 10 m is an error (it was read as missing)."""
+    from course_lib.lenz.patches import sample_channels
+
+    rgb = np.zeros((6, 8, 3), np.uint8)
+    K = np.array([[100.0, 0, 4], [0, 100.0, 3], [0, 0, 1]])
+    depth = np.full((6, 8), 0.5, np.float32)
+    depth[0, 0] = 0.0
+    ch, ok = lenz_channels(rgb, depth, K)
+    assert not ok[0, 0, 0] and ok[1, 1, 0]
+    for bad in (np.nan, -0.1, 1e30):
+        d = depth.copy()
+        d[2, 3] = bad
+        with pytest.raises(ValueError, match="^depth: .*plausible range"):
+            lenz_channels(rgb, d, K)
+    with pytest.raises(ValueError, match="^K:"):
+        wang_channels(rgb, depth, np.eye(2))
+    with pytest.raises(ValueError, match="^rgb:"):
+        lenz_channels(np.zeros((6, 8, 3), np.int32), depth, K)
+    sample = {"rgb": rgb, "depth": depth, "K": K}
+    for kind, fn in (("lenz", lenz_channels), ("wang", wang_channels)):
+        a, b = sample_channels(sample, kind), fn(rgb, depth, K)
+        assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+    with pytest.raises(ValueError, match="sample: has no 'K'"):
+        sample_channels({"rgb": rgb, "depth": depth})
+    with pytest.raises(ValueError, match="kind"):
+        sample_channels(sample, "rgbd")
+    with pytest.raises(ValueError, match="^batch:"):
+        extract_patches(ch, [[4.0, 3.0, 4.0, 2.0, 0.0]], size=8, valid=ok, batch=0)

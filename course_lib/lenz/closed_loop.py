@@ -50,6 +50,7 @@ from typing import Callable, Sequence
 import cv2
 import numpy as np
 
+from course_lib.checks import check_float, check_int
 from course_lib.grasp import normalize_angle
 from course_lib.lenz.search import (
     DEFAULT_ANGLES_DEG,
@@ -57,8 +58,6 @@ from course_lib.lenz.search import (
     DEFAULT_WIDTHS_PX,
     MIN_SIDE_PX,
     SearchResult,
-    check_count,
-    check_fraction,
     check_image_shape,
     checked_scores,
     lenz_step_px,
@@ -123,7 +122,7 @@ def geometry_seeds(mask, heights_px: Sequence[float] = DEFAULT_HEIGHTS_PX, n_alo
     if xs.size == 0:
         return np.zeros((0, 5))
     heights = positive_values(heights_px, "heights_px")
-    n_along = check_count(n_along, "n_along")
+    n_along = check_int(n_along, "n_along", low=1)
     (cx, cy), (a, b), angle_deg = cv2.minAreaRect(np.column_stack([xs, ys]).astype(np.float32))
     a, b = max(a, 1.0), max(b, 1.0)
     u = np.array([math.cos(math.radians(angle_deg)), math.sin(math.radians(angle_deg))])  # first side, image x-y
@@ -294,15 +293,15 @@ def _loop_settings(image_shape, *, n_iter, elite_frac, n_samples, n_grid_seed, m
                    angles_deg, widths_px, heights_px, step_px, snap_to_grid, min_mask_fraction,
                    pad_px) -> _LoopSettings:
     shape = check_image_shape(image_shape)
-    n_iter = check_count(n_iter, "n_iter", 0)
-    elite_frac = check_fraction(elite_frac, "elite_frac")
+    n_iter = check_int(n_iter, "n_iter", low=0)
+    elite_frac = check_float(elite_frac, "elite_frac", low=0.0, high=1.0)
     if elite_frac == 0:
         raise ValueError("elite_frac: must be > 0")
-    n_samples = check_count(n_samples, "n_samples")
-    n_grid_seed = check_count(n_grid_seed, "n_grid_seed", 0)
-    max_components = check_count(max_components, "max_components")
-    n_complete = check_count(n_complete, "n_complete", 0)
-    frac = check_fraction(min_mask_fraction, "min_mask_fraction")
+    n_samples = check_int(n_samples, "n_samples", low=1)
+    n_grid_seed = check_int(n_grid_seed, "n_grid_seed", low=0)
+    max_components = check_int(max_components, "max_components", low=1)
+    n_complete = check_int(n_complete, "n_complete", low=0)
+    frac = check_float(min_mask_fraction, "min_mask_fraction", low=0.0, high=1.0)
     step = lenz_step_px(shape) if step_px is None else float(step_px)
     if not (math.isfinite(step) and step > 0):
         raise ValueError(f"step_px: expected a positive number of pixels or None, got {step_px!r}")

@@ -431,7 +431,11 @@ class LenzDetector:
         from course_lib.train import read_state
 
         state = read_state(path, " (train one with `python -m course_lib train lenz`)")
-        return cls.from_state(state, where=str(path))
+        try:
+            return cls.from_state(state, where=str(path))
+        except (TypeError, KeyError, AttributeError, IndexError, RuntimeError, OverflowError) as err:
+            # a case from_state's checks did not foresee: still an error about the file, not a traceback
+            raise ValueError(f"{path}: not a valid LenzDetector checkpoint ({type(err).__name__}: {err})") from None
 
 
 def _whitening_from_state(state, where: str) -> WhiteningStats:
@@ -468,7 +472,7 @@ def _check_search(search: dict | None) -> dict:
     for k, v in dict(search or {}).items():
         if k not in DEFAULT_SEARCH:
             raise ValueError(f"search: unknown setting {k!r}; known: {sorted(DEFAULT_SEARCH)}")
-        out[k] = [float(x) for x in v] if isinstance(v, (list, tuple, np.ndarray)) else v
+        out[k] = [check_float(x, f"search[{k!r}]") for x in v] if isinstance(v, (list, tuple, np.ndarray)) else v
     for k, v in out.items():
         name = f"search[{k!r}]"
         if k in _INT_SETTINGS:

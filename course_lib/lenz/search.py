@@ -46,13 +46,13 @@ True
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
 import cv2
 import numpy as np
 
+from course_lib.checks import check_float, check_int
 from course_lib.grasp import as_grasps, normalize_angle, to_corners
 from course_lib.lenz.vote import neighbourhood_vote
 
@@ -74,8 +74,6 @@ __all__ = [
     "MIN_SIDE_PX",
     "check_image_shape",
     "positive_values",
-    "check_fraction",
-    "check_count",
     "search_regions",
     "corners_inside",
     "checked_scores",
@@ -133,21 +131,6 @@ def positive_values(values, name: str) -> np.ndarray:
     if a.ndim != 1 or a.size == 0 or not np.all(np.isfinite(a)) or np.any(a <= 0):
         raise ValueError(f"{name}: expected one or more positive numbers, got {values!r}")
     return np.unique(a)
-
-
-def check_fraction(value, name: str) -> float:
-    """A number in [0, 1] as a float; ValueError naming ``name``."""
-    v = float(value)
-    if not 0.0 <= v <= 1.0:
-        raise ValueError(f"{name}: expected a fraction in [0, 1], got {value!r}")
-    return v
-
-
-def check_count(value, name: str, minimum: int = 1) -> int:
-    """An integer >= ``minimum`` (bools rejected) as an int; ValueError naming ``name``."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
-        raise ValueError(f"{name}: expected an integer >= {minimum}, got {value!r}")
-    return int(value)
 
 
 def search_regions(segments, shape: tuple[int, int], graspable_only: bool) -> list[tuple[int, np.ndarray, tuple]]:
@@ -209,7 +192,7 @@ def grasp_size_grid(grasps, n_widths: int = 7, n_heights: int = 2):
     g = as_grasps(grasps, "grasps")
     if len(g) == 0:
         raise ValueError("grasps: need at least one grasp to fit a size grid")
-    n_widths, n_heights = check_count(n_widths, "n_widths"), check_count(n_heights, "n_heights")
+    n_widths, n_heights = check_int(n_widths, "n_widths", low=1), check_int(n_heights, "n_heights", low=1)
 
     def grid(v, n):
         vals = np.maximum(np.percentile(v, 100.0 * (np.arange(n) + 0.5) / n), MIN_SIDE_PX)
@@ -244,7 +227,7 @@ def mask_fraction(grasps, mask, samples_per_side: int = 8) -> np.ndarray:
     if m.ndim != 2:
         raise ValueError(f"mask: expected an (H, W) mask, got shape {m.shape}")
     m = m.astype(bool, copy=False)
-    k = check_count(samples_per_side, "samples_per_side")
+    k = check_int(samples_per_side, "samples_per_side", low=1)
     if len(g) == 0:
         return np.zeros(0)
     u, v = _sample_offsets(k)
@@ -284,7 +267,8 @@ def valid_candidates(grasps, mask, image_shape, min_mask_fraction: float = 0.5) 
     shape = check_image_shape(image_shape)
     ok = corners_inside(g, shape)
     if ok.any():
-        ok[ok] = mask_fraction(g[ok], mask) >= check_fraction(min_mask_fraction, "min_mask_fraction")
+        frac = check_float(min_mask_fraction, "min_mask_fraction", low=0.0, high=1.0)
+        ok[ok] = mask_fraction(g[ok], mask) >= frac
     return ok
 
 
@@ -341,7 +325,7 @@ def sliding_window_candidates(
     sizes = np.array([(w, h) for w in widths for h in heights if w >= h])
     if len(sizes) == 0:
         raise ValueError(f"widths_px, heights_px: no pair with w >= h in {widths_px!r} x {heights_px!r}")
-    frac = check_fraction(min_mask_fraction, "min_mask_fraction")
+    frac = check_float(min_mask_fraction, "min_mask_fraction", low=0.0, high=1.0)
     pad = float(pad_px)
     if not (math.isfinite(pad) and pad >= 0):
         raise ValueError(f"pad_px: expected a number of pixels >= 0, got {pad_px!r}")
@@ -479,7 +463,7 @@ def exhaustive_search(candidates, score_fn: Callable, segment=None, top_k: int |
     g, seg = _candidate_args(candidates, segment)
     p = checked_scores(score_fn, g, "score_fn")
     if vote_step_px is not None:
-        keep = np.argsort(-p, kind="stable")[:check_count(n_vote, "n_vote")]
+        keep = np.argsort(-p, kind="stable")[:check_int(n_vote, "n_vote", low=1)]
         g, p, seg = g[keep], p[keep], seg[keep]
     return ranked_result(g, p, seg, "exhaustive", {"score": len(candidates)}, vote_step_px, top_k)
 
@@ -556,7 +540,7 @@ def cascade_search(candidates, score_small: Callable, score_large: Callable, seg
     ([4.0, 5.0], {'small': 6, 'large': 2})
     """
     g, seg = _candidate_args(candidates, segment)
-    n_rerank = check_count(n_rerank, "n_rerank")
+    n_rerank = check_int(n_rerank, "n_rerank", low=1)
     s_small = checked_scores(score_small, g, "score_small")
     top = np.argsort(-s_small, kind="stable")[:n_rerank]
     first = np.column_stack([g, s_small]) if len(g) else np.zeros((0, 6))
