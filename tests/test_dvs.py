@@ -428,3 +428,74 @@ def test_the_package_exports_designs_names():
         assert name in dvs.__all__ and hasattr(dvs, name)
     emu = dvs.from_preset("noisy", seed=4)
     assert isinstance(emu, DVSEmulator) and emu.params == DVSEmulator(**{**PRESETS["noisy"], "seed": 4}).params
+
+
+# ----------------------------------------------------------------------------- found by mutation testing
+# (`make mutants MUTANTS=dvs`): each test below fails on mutants that the tests above let live.
+def _texture(shift_px: float, h: int = 128, w: int = 160) -> np.ndarray:
+    y, x = np.mgrid[0:h, 0:w].astype(float)
+    s = shift_px
+    return 110 + 40 * np.sin((x - s) / 5) + 40 * np.sin(y / 4 + (x - s) / 9) + 20 * np.cos((x + y - s) / 13)
+
+
+def test_upsample_pins_its_sub_steps_and_middle_frame():
+    """A texture moving 6 px in 1/30 s: 13 sub-steps at t0 + floor(j * dt / 13), and the middle frame's
+    statistics and five pixels as this implementation makes them (OpenCV's Farneback with the module's
+    parameters; pinned to 1e-3 DN, so a change to the flow's settings, the 8-bit scaling or the blend
+    shows up here; update the figures when such a change is meant)."""
+    up, t = upsample(np.stack([_texture(0), _texture(6)]), np.array([0, 33333]))
+    assert t.tolist() == [0, 2564, 5128, 7692, 10256, 12820, 15384, 17948, 20512, 23076, 25640, 28204, 30768, 33333]
+    assert up.dtype == np.float32 and up.shape == (14, 128, 160)
+    mid = up[7]
+    pixels = [(10, 10), (40, 77), (64, 80), (100, 20), (120, 150)]
+    np.testing.assert_allclose([mid[p] for p in pixels], [150.069, 102.612, 97.837, 122.982, 101.895], atol=2e-3)
+    assert abs(float(mid.mean()) - 109.849) < 2e-3 and abs(float(mid.std()) - 41.901) < 2e-3
+
+
+def test_upsample_of_two_frames_interpolates_and_of_one_returns_a_float32_copy():
+    two, t = upsample(np.stack([_texture(0, 48, 64), _texture(4, 48, 64)]), np.array([0, 33333]))
+    assert len(t) > 2 and two.shape[0] == len(t)
+    one = np.full((1, 3, 4), 7, np.uint8)
+    f, t1 = upsample(one, np.array([5]))
+    assert f.dtype == np.float32 and f.shape == (1, 3, 4) and np.all(f == 7) and t1.tolist() == [5]
+
+
+def test_upsample_checks_say_what_is_wrong():
+    f = np.full((2, 4, 5), 10.0)
+    t = np.array([0, 100])
+    cases = [
+        (dict(frames=f.astype(bool)), "^frames: expected uint8 or float luminance, got dtype bool$"),
+        (dict(frames=f.astype(str)), "^frames: expected uint8 or float luminance, got dtype <U"),
+        (dict(frames=np.where(f > 0, np.nan, f)), "^frames: contain NaN or infinite values$"),
+        (dict(frames=-f), "^frames: luminance must be >= 0$"),
+        (dict(t_us=np.array([0, 100, 200])), r"^t_us: expected \(2,\) integer microseconds, got int64 \(3,\)$"),
+        (dict(t_us=np.array([[0, 100]])), r"^t_us: expected \(2,\) integer microseconds"),
+        (dict(t_us=np.array([0.0, 100.0])), r"^t_us: expected \(2,\) integer microseconds, got float64"),
+        (dict(t_us=np.array([100, 100])), "^t_us: must be strictly increasing$"),
+        (dict(max_px_per_step=0), "^max_px_per_step: expected a finite number > 0, got 0$"),
+        (dict(max_px_per_step=True), "^max_px_per_step: expected a finite number > 0, got True$"),
+        (dict(max_px_per_step="1"), "^max_px_per_step: expected a finite number > 0, got '1'$"),
+        (dict(max_px_per_step=float("inf")), "^max_px_per_step: expected a finite number > 0, got inf$"),
+    ]
+    for change, message in cases:
+        args = {"frames": f, "t_us": t, **change}
+        with pytest.raises(ValueError, match=message):
+            upsample(**args)
+    # the edges that pass: black frames (0 DN), integer frames, a fractional step
+    black, tb = upsample(np.zeros((2, 4, 5), np.uint16), t, max_px_per_step=0.5)
+    assert np.all(black == 0) and tb[0] == 0 and tb[-1] == 100
+
+
+def test_inverse_lin_log_undoes_lin_log_on_both_sides_of_the_joint():
+    """Below the joint (20 DN) lin_log is the tangent line, ln 20 + (I - 20) / 20, so its inverse is
+    20 * (1 + y - ln 20): y = ln 20 - 0.5 gives 10 DN.  Far above, exp is clamped at e^700."""
+    from course_lib.dvs.upsample import _inverse_lin_log
+
+    y = np.array([math.log(20) - 0.5, math.log(20), math.log(100), 800])
+    out = _inverse_lin_log(y)
+    assert out.dtype == np.float64
+    np.testing.assert_allclose(out[:3], [10.0, 20.0, 100.0], rtol=1e-12)
+    assert out[3] == np.exp(700.0)
+    I = np.array([0.0, 5.0, 19.0, 20.0, 21.0, 250.0])
+    np.testing.assert_allclose(_inverse_lin_log(lin_log(I)), I, atol=1e-9)
+    assert _inverse_lin_log([1, 2]).dtype == np.float64  # lists and ints come in as float64
