@@ -499,3 +499,112 @@ def test_inverse_lin_log_undoes_lin_log_on_both_sides_of_the_joint():
     I = np.array([0.0, 5.0, 19.0, 20.0, 21.0, 250.0])
     np.testing.assert_allclose(_inverse_lin_log(lin_log(I)), I, atol=1e-9)
     assert _inverse_lin_log([1, 2]).dtype == np.float64  # lists and ints come in as float64
+
+
+def test_repr_rebuilds_the_emulator():
+    emu = DVSEmulator.from_preset("davis346", seed=5)
+    text = repr(emu)
+    assert text.startswith("DVSEmulator(pos_thres=0.25, neg_thres=0.35, ") and text.endswith(", lin_log_dn=20.0)")
+    assert eval(text, {"DVSEmulator": DVSEmulator}).params == emu.params
+
+
+def test_no_frames_give_no_events_and_leave_the_sensor_unset():
+    emu = DVSEmulator()
+    ev = emu.emulate(np.zeros((0, 4, 5)), np.zeros(0, np.int64))
+    assert ev.size == 0 and ev.dtype.names == ("t", "x", "y", "p") and emu.sensor_size is None
+
+
+PINNED_NOISE = [(5, 7, 0, 1), (24, 7, 5, 1), (27, 6, 5, 1), (29, 0, 1, 1), (34, 5, 0, 1), (88, 2, 2, -1),
+                (107, 5, 1, 1), (116, 4, 3, -1)]
+
+
+def test_shot_noise_stream_is_pinned():
+    """The noise of interval k comes from SeedSequence(seed, spawn_key=(2, k)), thinned by the intensity
+    law and stamped with round-half-up times: 114 events, whose first eight are pinned here."""
+    frames = np.stack([np.full((6, 8), v, np.float64) for v in (0.0, 0.0, 400.0)])
+    emu = DVSEmulator(shot_noise_rate_hz=2000.0, sigma_thres=0.0, pos_thres=50.0, neg_thres=50.0, seed=3)
+    ev = emu.emulate(frames, np.array([0, 1000, 2000]))
+    # interval 0 (black): the full rate; interval 1 (400 DN, clipped to 255): a quarter of it
+    first, second = ev[ev["t"] <= 1000], ev[ev["t"] > 1000]
+    assert len(first) > 2 * len(second) > 0 and ev.size == 114
+    got = [(int(e["t"]), int(e["x"]), int(e["y"]), int(e["p"])) for e in ev[:8]]
+    assert got == PINNED_NOISE, got
+
+
+def test_the_low_pass_follows_its_law():
+    """cutoff 100 Hz, one pixel stepping 50 -> 200 DN in 1 ms: f = 100 * (200 + 20) / (255 + 20) Hz,
+    the filtered log signal moves by 1 - exp(-2 pi f dt) of ln(200/50); C = 0.1 gives floor of that / C
+    events.  A cutoff below 1 Hz still filters."""
+    f = 100.0 * (200 + 20) / (255 + 20)
+    moved = (1 - math.exp(-2 * math.pi * f * 1e-3)) * math.log(200 / 50)
+    emu = DVSEmulator(pos_thres=0.1, neg_thres=0.1, sigma_thres=0.0, cutoff_hz=100.0)
+    ev = emu.emulate(np.array([[[50.0]], [[200.0]]]), np.array([0, 1000]))
+    assert ev.size == math.floor(moved / 0.1) == 5
+    slow = DVSEmulator(pos_thres=0.1, neg_thres=0.1, sigma_thres=0.0, cutoff_hz=0.5)
+    assert slow.emulate(np.array([[[50.0]], [[200.0]]]), np.array([0, 1000])).size == 0
+
+
+def test_a_change_of_exactly_one_threshold_fires():
+    """d = C exactly fires (>=), ON and OFF; sigma 0 makes every threshold exactly C."""
+    lut = lin_log(np.arange(256, dtype=np.float64))
+    c = float(lut[5] - lut[0])
+    emu = DVSEmulator(pos_thres=c, neg_thres=c, sigma_thres=0.0)
+    ev = emu.emulate(np.array([[[0]], [[5]], [[0]]], np.uint8), np.array([0, 100, 200]))
+    assert ev["p"].tolist() == [1, -1] and ev["t"].tolist() == [100, 200]
+
+
+def test_a_crossing_at_the_start_of_an_interval_keeps_t0():
+    """The level sits just under C; a huge step crosses it 0.1 us into the interval: stamped at t0."""
+    emu = DVSEmulator(pos_thres=0.2, neg_thres=0.2, sigma_thres=0.0)
+    i1 = 100.0 * math.exp(0.199)
+    ev = emu.emulate(np.array([[[100.0]], [[i1]], [[i1 * math.exp(10.0)]]]), np.array([0, 1000, 2000]))
+    assert ev["t"][0] == 1000 and ev.size == 50
+
+
+def test_refractory_keeps_what_it_allows_and_drops_what_it_must():
+    one_c = 0.2 + 1e-9  # a step of just over one threshold: one event at the very end of its interval
+    frames = np.array([[[100.0]], [[100.0 * math.exp(one_c)]], [[100.0 * math.exp(2 * one_c)]]])
+    t = np.array([0, 100, 200])
+    kw = dict(pos_thres=0.2, neg_thres=0.2, sigma_thres=0.0)
+    assert DVSEmulator(**kw).emulate(frames, t)["t"].tolist() == [100, 200]
+    assert DVSEmulator(refractory_us=100, **kw).emulate(frames, t)["t"].tolist() == [100, 200]  # 100 apart: allowed
+    assert DVSEmulator(refractory_us=101, **kw).emulate(frames, t)["t"].tolist() == [100]
+    # many crossings of one pixel in one interval: a short period keeps them all, 1 us keeps one a microsecond
+    big = np.array([[[100.0]], [[100.0 * math.exp(1.01)]]])  # five crossings
+    assert DVSEmulator(refractory_us=10, **kw).emulate(big, np.array([0, 1000])).size == 5
+    # in 2 us they land at 0.4, 0.8, 1.2, 1.6, 2.0 us -> 0, 1, 1, 2, 2: 1 us apart keeps one per microsecond
+    burst = DVSEmulator(refractory_us=1, **kw).emulate(big, np.array([0, 2]))
+    assert burst["t"].tolist() == [0, 1, 2]
+
+
+def test_input_checks_give_exact_messages():
+    emu = DVSEmulator()
+    f = np.full((3, 4, 5), 10.0)
+    t = np.array([0, 10, 20])
+    for frames, times, message in [
+        (f.astype(bool), t, "^frames: expected uint8 or float luminance, got dtype bool$"),
+        (f.astype(str), t, "^frames: expected uint8 or float luminance, got dtype <U"),
+        (np.zeros((3, 0, 5)), t, r"^frames: frame size \(0, 5\) must be 1..65535 pixels each way$"),
+        (np.zeros((3, 4, 0)), t, r"^frames: frame size \(4, 0\) must be 1..65535 pixels each way$"),
+        (np.zeros((3, 1, 65536), np.uint8), t, r"^frames: frame size \(1, 65536\) must be 1..65535"),
+        (f, t[:2], r"^t_us: expected shape \(3,\) to match frames, got \(2,\)$"),
+        (f, np.array([0.0, np.nan, 20.0]), "^t_us: expected integer microseconds$"),
+        (f, np.array(["0", "10", "20"]), "^t_us: expected integer microseconds, got dtype <U"),
+        (f, np.array([0, 1, 1]), r"^t_us: must be strictly increasing \(t_us\[2\] = 1 <= t_us\[1\] = 1\)$"),
+        (f[:2], np.array([10, 10]), r"^t_us: must be strictly increasing \(t_us\[1\] = 10 <= t_us\[0\] = 10\)$"),
+        (np.where(f > 0, np.inf, f), t, "^frames: contain NaN or infinite values$"),
+    ]:
+        with pytest.raises(ValueError, match=message):
+            emu.emulate(frames, times)
+    assert emu.sensor_size is None
+    # what passes at the edges: float microseconds, 1 us apart, and a 65535-pixel-wide frame
+    ev = emu.emulate(f, np.array([0.0, 1.0, 2.0]))
+    assert ev.size == 0 and emu.sensor_size == (4, 5)
+    with pytest.raises(ValueError, match=r"^frames: frame size \(5, 4\) differs from the sensor size \(4, 5\) "
+                                         r"of earlier calls \(call reset\(\) to start a new sensor\)$"):
+        emu.emulate(np.full((2, 5, 4), 10.0), np.array([30, 40]))
+    with pytest.raises(ValueError, match=r"^t_us: t_us\[0\] = 2 is not after the last frame of the previous call "
+                                         r"\(2 us\)$"):
+        emu.emulate(f[:2], np.array([2, 30]))
+    wide = DVSEmulator().emulate(np.zeros((2, 1, 65535), np.uint8), np.array([0, 10]))
+    assert wide.size == 0
