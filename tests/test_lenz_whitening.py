@@ -450,7 +450,8 @@ def test_depth_normalisation_of_a_patch_with_one_or_no_valid_depth():
     patch_depth_normalise(x, M.reshape(4, 7, 16), [0], 0.01)
     np.testing.assert_array_equal(x[0, 0], 0.0)
     np.testing.assert_array_equal(x[1, 0], 0.0)
-    assert np.abs(x[2, 0]).max() > 0.5  # a patch with many valid depths is normalised
+    # a patch with many valid depths (std about 0.04 m, above the 10 mm floor) comes out with mean 0 and std 1
+    assert abs(float(x[2, 0].mean())) < 1e-5 and abs(float(x[2, 0].std()) - 1.0) < 1e-4
 
 
 def test_feature_groups_of_one_pixel_patches():
