@@ -164,3 +164,24 @@ def test_as_grasps_rejects_entries_that_are_not_real_numbers(bad):
     a ValueError naming the argument, never a TypeError."""
     with pytest.raises(ValueError, match="^pred:"):
         as_grasps(bad, "pred")
+
+
+# ----------------------------------------------------------------------------- found by mutation testing
+# (`make mutants MUTANTS=grasp`, H4): each test fails on a mutant the tests above let live.
+def test_float32_input_comes_back_float64():
+    """normalize_angle and from_corners compute in float64 whatever the input's precision."""
+    assert normalize_angle(np.float32([3.0, -2.0])).dtype == np.float64
+    c = to_corners(np.array([[1.0, 2.0, 3.0, 4.0, 0.5]])).astype(np.float32)
+    assert from_corners(c).dtype == np.float64
+
+
+def test_shape_and_value_errors_say_what_they_got():
+    with pytest.raises(ValueError, match=r"^c: expected an \(N, 4, 2\) array of corners, got shape \(2, 5, 2\)$"):
+        from_corners(np.zeros((2, 5, 2)))
+    c = to_corners(np.array([[1.0, 2.0, 3.0, 4.0, 0.5]]))
+    c[0, 0, 0] = np.nan
+    with pytest.raises(ValueError, match="^c: corners contain NaN or inf$"):
+        from_corners(c)
+    with pytest.raises(ValueError, match=r"^g: expected an \(N, 5\) array of grasps \[x, y, w, h, theta\], "
+                                         r"got shape \(2, 4\)$"):
+        as_grasps(np.zeros((2, 4)))
