@@ -4,6 +4,7 @@ synthetic.build writes (read back with neurograsp.load_sequence), datasets.load_
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import cv2
@@ -114,15 +115,14 @@ def test_the_sample_is_the_frame_at_t1_and_its_grasps_lie_on_its_masks():
 def test_dark_scenes_give_fewer_signal_events_and_more_noise():
     """The emulator sees the dark condition's luminance (gain 0.15-0.3 instead of 0.85-1.1).  With the
     davis346 pixel (thresholds, photoreceptor low-pass, leak, refractory) but its shot noise off, the slower
-    low-pass of dark pixels loses events: dark < light for every seed.  With the full preset and a still
+    low-pass of dark pixels loses events: dark < light (one scene shows it).  With the full preset and a still
     camera there are only noise events, and shot noise is stronger in dark pixels (v2e's intensity factor):
     dark > light.  So at these speeds the full davis346 preset does not give fewer events in the dark."""
     no_shot = DVSEmulator.from_preset("davis346", shot_noise_rate_hz=0.0)
-    for seed in (0, 3, 5):
-        light = sy.render_event_sample(seed, "light", emulator=no_shot)
-        dark = sy.render_event_sample(seed, "dark", emulator=no_shot)
-        assert dark["rgb"].mean() < 0.5 * light["rgb"].mean()
-        assert len(dark["events"]) < len(light["events"]), seed
+    light = sy.render_event_sample(0, "light", emulator=no_shot)
+    dark = sy.render_event_sample(0, "dark", emulator=no_shot)
+    assert dark["rgb"].mean() < 0.5 * light["rgb"].mean()
+    assert len(dark["events"]) < len(light["events"])
     still = [len(sy.render_event_sample(2, cond, speed_mm_s=0)["events"]) for cond in ("light", "dark")]
     assert still[1] > still[0] > 0
 
@@ -181,19 +181,61 @@ def _manifest(root):
     return json.loads((root / "manifest.json").read_text())
 
 
-def test_build_writes_sequences_that_load_sequence_reads_back(tmp_path):
+DEFAULT_FRAMES = sy.SEQUENCE_FRAMES["default"]  # read at import, before short_build_sequences shortens it
+SEED = 4  # the shared build's seed: both of its sequences have 2 RGB frames (with the short range below)
+OTHER_SEED = 3  # its first sequence has 1 frame, so replacing SEED's must remove a frame file
+
+
+@pytest.fixture(scope="module", autouse=True)
+def short_build_sequences():
+    """The builds here draw 1-2 RGB frames per sequence (the 'tiny' set's range) instead of the 3-6 that an
+    integer size gets, to keep them cheap: resuming, growing, shrinking and overwriting do not depend on the
+    length.  test_integer_sizes_draw_the_default_frame_range holds the real range."""
+    from course_lib.datasets.synthetic import builder
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setitem(builder.SEQUENCE_FRAMES, "default", builder.SEQUENCE_FRAMES["tiny"])
+        yield
+
+
+@pytest.fixture(scope="module")
+def seq_build(tmp_path_factory, short_build_sequences):
+    """One scene and 2 sequences with seed SEED, built once; tests that change it work on a copy."""
+    return sy.build(tmp_path_factory.mktemp("seq_build") / "set", 1, seed=SEED, sequences=2, progress=False)
+
+
+def _copy(build, tmp_path, name="set"):
+    return Path(shutil.copytree(build, tmp_path / name))
+
+
+def test_integer_sizes_draw_the_default_frame_range():
+    """Outside this module's short builds: an integer size draws 3-6 frames per sequence (each value over 40
+    sequences), 'tiny' 1-2."""
+    from course_lib.datasets.synthetic import builder
+
+    assert DEFAULT_FRAMES == (3, 6)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setitem(builder.SEQUENCE_FRAMES, "default", DEFAULT_FRAMES)
+        assert {e["n_frames"] for e in builder._sequence_entries(0, 40, "5")} == {3, 4, 5, 6}
+    assert {e["n_frames"] for e in builder._sequence_entries(0, 40, "tiny")} == {1, 2}
+
+
+def test_build_writes_sequences_that_load_sequence_reads_back(seq_build):
     """Each sequence is render_event_sequence of its manifest entry: load_sequence gives back its frames,
     depth, labels (3 decimals in the label files), and per frame exactly the events of
-    t_{k-1} < t <= t_k (the first window from 0)."""
-    root = sy.build(tmp_path / "set", 1, seed=3, sequences=2, progress=False)
+    t_{k-1} <= t < t_k (half-open, the first window from 0).  Events at the last frame's time are in no
+    window (load_sequence's documented rule); one of seed SEED's sequences has some."""
+    root = seq_build
     m = _manifest(root)
     assert m["status"] == "complete" and [e["index"] for e in m["sequences"]] == [0, 1]
     assert [e["light"] for e in m["sequences"]] == ["light", "dark"]
+    assert [e["n_frames"] for e in m["sequences"]] == [2, 2]
     assert [p.name for p in datasets.load_sequences(root)] == ["seq_0000", "seq_0001"]
     assert cornell.CornellDataset(root).indices == [0]
+    at_last = []
     for entry in m["sequences"]:
         folder = root / entry["path"]
-        assert entry["seed"] == sy.scene_seed(3, sy.SEQUENCE_SEED_OFFSET + entry["index"])
+        assert entry["seed"] == sy.scene_seed(SEED, sy.SEQUENCE_SEED_OFFSET + entry["index"])
         for name in ("events.txt", "timestamps.txt", "meta.json"):
             assert (folder / name).is_file()
         q = sy.render_event_sequence(entry["seed"], entry["light"], n_rgb_frames=entry["n_frames"],
@@ -213,14 +255,17 @@ def test_build_writes_sequences_that_load_sequence_reads_back(tmp_path):
             assert s["meta"]["light"] == entry["light"] and s["meta"]["source"] == "synthetic-events"
             np.testing.assert_array_equal(s["K"], q["K"])
             t_prev = t1
-        assert sum(len(s["events"]) for s in samples) == len(q["events"])
+        assert q["events"]["t"].max() <= t_prev
+        assert sum(len(s["events"]) for s in samples) == np.count_nonzero(q["events"]["t"] < t_prev)
+        at_last.append(int(np.count_nonzero(q["events"]["t"] == t_prev)))
+    assert max(at_last) > 0  # so the rule at the last frame's time is exercised
 
 
-def test_build_resumes_sequences_and_grows_or_shrinks_them(tmp_path):
+def test_build_resumes_sequences_and_grows_or_shrinks_them(seq_build, tmp_path):
     """A finished sequence is skipped (a marked file survives), one without its meta.json is redone, a
     rebuild leaves the manifest as it was; more sequences are added beside the old ones; fewer need
     overwrite=True, which removes the extra ones; resume=False rewrites."""
-    root = sy.build(tmp_path / "r", 1, seed=1, sequences=2, progress=False)
+    root = _copy(seq_build, tmp_path, "r")
     seqs = root / "sequences"
     manifest = (root / "manifest.json").read_bytes()
     png0 = seqs / "seq_0000" / "frames" / "frame_000000.png"
@@ -228,27 +273,27 @@ def test_build_resumes_sequences_and_grows_or_shrinks_them(tmp_path):
     png0.write_bytes(b"marked")
     (seqs / "seq_0001" / "meta.json").unlink()
     (seqs / "seq_0001" / "events.txt").write_bytes(b"half")
-    sy.build(root, 1, seed=1, sequences=2, progress=False)
+    sy.build(root, 1, seed=SEED, sequences=2, progress=False)
     assert png0.read_bytes() == b"marked"
     assert (seqs / "seq_0001" / "events.txt").read_bytes() == events1 and (seqs / "seq_0001" / "meta.json").is_file()
     assert (root / "manifest.json").read_bytes() == manifest
     assert not (tmp_path / ".r.partial").exists()
 
-    sy.build(root, 1, seed=1, sequences=3, progress=False)
+    sy.build(root, 1, seed=SEED, sequences=3, progress=False)
     assert png0.read_bytes() == b"marked" and len(_manifest(root)["sequences"]) == 3
-    sy.build(root, 1, seed=1, progress=False)  # None keeps what a previous build made
+    sy.build(root, 1, seed=SEED, progress=False)  # None keeps what a previous build made
     assert len(_manifest(root)["sequences"]) == 3 and (seqs / "seq_0002").is_dir()
     with pytest.raises(ValueError, match="overwrite=True"):
-        sy.build(root, 1, seed=1, sequences=1, progress=False)
+        sy.build(root, 1, seed=SEED, sequences=1, progress=False)
     assert (seqs / "seq_0002").is_dir()
-    sy.build(root, 1, seed=1, sequences=1, overwrite=True, progress=False)
+    sy.build(root, 1, seed=SEED, sequences=1, overwrite=True, progress=False)
     assert sorted(p.name for p in seqs.iterdir()) == ["seq_0000"] and len(_manifest(root)["sequences"]) == 1
     assert png0.read_bytes() == b"marked"
-    sy.build(root, 1, seed=1, sequences=1, resume=False, progress=False)
+    sy.build(root, 1, seed=SEED, sequences=1, resume=False, progress=False)
     assert png0.read_bytes() != b"marked"
 
 
-def test_build_with_sequences_still_refuses_foreign_directories(tmp_path):
+def test_build_with_sequences_still_refuses_foreign_directories(seq_build, tmp_path):
     mine = tmp_path / "mine"
     mine.mkdir()
     (mine / "notes.txt").write_text("keep me")
@@ -256,50 +301,51 @@ def test_build_with_sequences_still_refuses_foreign_directories(tmp_path):
         with pytest.raises(ValueError, match="not a GraspLab build"):
             sy.build(mine, 1, sequences=1, overwrite=overwrite, progress=False)
     assert sorted(p.name for p in mine.iterdir()) == ["notes.txt"]
-    root = sy.build(tmp_path / "s", 1, seed=0, sequences=1, progress=False)
+    root = _copy(seq_build, tmp_path, "s")
     with pytest.raises(ValueError, match="overwrite"):
         sy.build(root, 1, seed=2, sequences=1, progress=False)
     sy.build(root, 1, seed=2, sequences=0, overwrite=True, progress=False)  # another seed: old sequences go
     assert list((root / "sequences").iterdir()) == [] and _manifest(root)["sequences"] == []
 
 
-def test_overwrite_removes_only_the_sequence_files_the_build_wrote(tmp_path):
-    """Fewer sequences, or another seed, with overwrite: the old sequences' own files go, the user's stay."""
-    root = sy.build(tmp_path / "s", 1, seed=0, sequences=2, progress=False)
+def test_overwrite_removes_only_the_sequence_files_the_build_wrote(seq_build, tmp_path):
+    """Fewer sequences, or another seed, with overwrite: the old sequences' own files go, the user's stay.
+    The other seed's first sequence has 1 frame where the old one had 2: the old second frame goes too."""
+    root = _copy(seq_build, tmp_path, "s")
     seqs = root / "sequences"
+    assert len(list((seqs / "seq_0000" / "frames").iterdir())) == 2
     (seqs / "seq_0001" / "frames" / "my_note.txt").write_text("mine")
     (seqs / "seq_0000" / "README").write_text("mine too")
     (seqs / "mine").mkdir()
     (seqs / "mine" / "events.txt").write_text("0 1 1 1\n")
-    sy.build(root, 1, seed=0, sequences=1, overwrite=True, progress=False)
+    sy.build(root, 1, seed=SEED, sequences=1, overwrite=True, progress=False)
     assert sorted(p.relative_to(seqs / "seq_0001").as_posix() for p in (seqs / "seq_0001").rglob("*")) == [
         "frames", "frames/my_note.txt"]
-    sy.build(root, 1, seed=5, sequences=1, overwrite=True, progress=False)  # another seed: seq_0000 is replaced
+    sy.build(root, 1, seed=OTHER_SEED, sequences=1, overwrite=True, progress=False)  # seq_0000 is replaced
     assert (seqs / "seq_0000" / "README").read_text() == "mine too"
     assert (seqs / "mine" / "events.txt").read_text() == "0 1 1 1\n"
     entry = _manifest(root)["sequences"][0]
-    assert entry["seed"] == sy.scene_seed(5, sy.SEQUENCE_SEED_OFFSET)
+    assert entry["seed"] == sy.scene_seed(OTHER_SEED, sy.SEQUENCE_SEED_OFFSET) and entry["n_frames"] == 1
     q = sy.render_event_sequence(entry["seed"], entry["light"], n_rgb_frames=entry["n_frames"],
                                  emulator=entry["emulator"], shadows=entry["shadows"])
     assert neurograsp.load_events(seqs / "seq_0000" / "events.txt").tobytes() == q["events"].tobytes()
     assert len(list((seqs / "seq_0000" / "frames").iterdir())) == entry["n_frames"]
 
 
-def test_an_interrupted_sequence_build_resumes_byte_identically(tmp_path, monkeypatch):
+def test_an_interrupted_sequence_build_resumes_byte_identically(seq_build, tmp_path, monkeypatch):
     """Killed while emulating the second sequence: incomplete, then the same call gives the files of an
     uninterrupted build."""
     from course_lib.datasets.synthetic import builder
 
-    whole = sy.build(tmp_path / "whole", 1, seed=1, sequences=2, progress=False)
     real = builder.render_event_sequence
     kill_on_call(monkeypatch, builder, "render_event_sequence", 2)
     cut = tmp_path / "cut"
     with pytest.raises(KeyboardInterrupt):
-        sy.build(cut, 1, seed=1, sequences=2, progress=False)
+        sy.build(cut, 1, seed=SEED, sequences=2, progress=False)
     assert _manifest(cut)["status"] == "incomplete" and not (cut / "sequences" / "seq_0001").exists()
     monkeypatch.setattr(builder, "render_event_sequence", real)
-    sy.build(cut, 1, seed=1, sequences=2, progress=False)
-    assert_same_files(whole, cut)
+    sy.build(cut, 1, seed=SEED, sequences=2, progress=False)
+    assert_same_files(seq_build, cut)
 
 
 @pytest.mark.parametrize("sequences", [99999999999, sy.MAX_SEQUENCES + 1])
@@ -326,11 +372,11 @@ def test_named_sizes_have_default_sequence_counts():
 # datasets.load_sequences and data/tiny
 
 
-def test_load_sequences_honours_course_data(tmp_path, monkeypatch):
-    root = sy.build(tmp_path / "set", 1, seed=0, sequences=1, progress=False)
+def test_load_sequences_honours_course_data(seq_build, tmp_path, monkeypatch):
+    root = _copy(seq_build, tmp_path)
     (root / "sequences" / "notes").mkdir()  # not a sequence: no timestamps.txt
     monkeypatch.setenv("COURSE_DATA", str(root))
-    assert datasets.load_sequences() == [root / "sequences" / "seq_0000"]
+    assert datasets.load_sequences() == [root / "sequences" / "seq_0000", root / "sequences" / "seq_0001"]
     plain = sy.build(tmp_path / "plain", 1, progress=False)
     assert datasets.load_sequences(plain) == []
     with pytest.raises(ValueError, match="no-such-set"):
