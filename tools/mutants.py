@@ -32,7 +32,7 @@ WORK = ROOT / "mutants"
 MODULES = {
     "grasp": (["course_lib/grasp.py"], ["tests/test_grasp.py"]),
     "metrics": (["course_lib/metrics.py"], ["tests/test_metrics.py"]),
-    "events": (["course_lib/events.py"], ["tests/test_events.py"]),
+    "events": (["course_lib/events.py", "course_lib/events/*.py"], ["tests/test_events.py"]),
     "dvs": (["course_lib/dvs/*.py"], ["tests/test_dvs.py"]),
     "ransac": (["course_lib/segmentation/ransac.py"], ["tests/test_ransac.py"]),
     "whitening": (["course_lib/lenz/whitening.py"], ["tests/test_lenz_whitening.py"]),
