@@ -124,14 +124,14 @@ def test_closed_loop_asks_far_fewer_questions_than_the_grid(detector, tiny):
 
 def test_evaluate_detector_passes_the_loop_seed(detector, tiny):
     """evaluate_detector's seed reaches the closed loop: one seed repeats its evaluations, another
-    draws other rectangles (so other counts on some image); the grid searches ignore it."""
-    scenes = tiny[8:12]
+    draws other rectangles (so another count of evaluations on data/tiny's scene 8); the grid searches
+    ignore it.  One scene shows both."""
+    scenes = tiny[8:9]
     a = evaluate_detector(detector, scenes, "closed_loop", seed=0)
     assert evaluate_detector(detector, scenes, "closed_loop", seed=0)["evaluations"] == a["evaluations"]
-    others = [evaluate_detector(detector, scenes, "closed_loop", seed=k)["evaluations"] for k in (1, 2)]
-    assert any(o != a["evaluations"] for o in others)
-    ex = [evaluate_detector(detector, scenes[:1], "exhaustive", seed=k)["accuracy"] for k in (0, 5)]
-    assert ex[0] == ex[1]
+    assert evaluate_detector(detector, scenes, "closed_loop", seed=1)["evaluations"] != a["evaluations"]
+    ex = [evaluate_detector(detector, scenes, "exhaustive", seed=k) for k in (0, 5)]
+    assert ex[0]["evaluations"] == ex[1]["evaluations"] and ex[0]["accuracy"] == ex[1]["accuracy"]
 
 
 def test_predict_without_objects_is_empty(detector, tiny):

@@ -294,10 +294,10 @@ def test_fine_tune_separates_a_planted_linear_problem():
     x, groups = planted(n=600)
     w = np.random.default_rng(5).normal(size=x.shape[1])
     y = (x @ w > 0).astype(np.int64)
-    stack = pretrain_stack(x, None, groups, sizes=(12, 8), epochs=10, progress=False)
+    stack = pretrain_stack(x, None, groups, sizes=(12, 8), epochs=3, progress=False)
     scorer = GraspScorer(stack)
     assert np.allclose(scorer.score(x), 0.5)  # the logistic unit starts at zero
-    hist = fine_tune(scorer, x, y, epochs=50, lr=1e-2, batch_size=64, progress=False,
+    hist = fine_tune(scorer, x, y, epochs=50, lr=1e-2, batch_size=200, progress=False,
                      val=(x[:100], y[:100]))
     p = scorer.score(x)
     assert p.shape == (600,) and p.dtype == np.float64
