@@ -50,10 +50,6 @@ __all__ = [
     "K_matrix",
     "read_depth_tiff",
     "depth_from_file",
-    "rects_from_corners",
-    "RECT_ANGLE_TOL_DEG",
-    "RECT_SIDE_TOL",
-    "MIN_SIDE_PX",
     "BUILD_GENERATOR",
     "build_manifest",
     "finish_command",
@@ -405,83 +401,6 @@ def load_table(path: os.PathLike | str, ncols: int, dtype=np.float64, skip: int 
     if data.shape[1] != ncols:
         raise ValueError(f"{path}, line {data_line_number(path, 0, skip)}: expected {ncols} fields, got {data.shape[1]}")
     return data
-
-
-# --------------------------------------------------------------------------- corner rectangles
-
-RECT_ANGLE_TOL_DEG = 5.0
-"""How far (degrees) a corner of a labelled rectangle may be from 90 degrees."""
-
-RECT_SIDE_TOL = (0.05, 1.0)
-"""How much opposite sides of a labelled rectangle may differ: 5 % of the longer, or 1 px, whichever is more."""
-
-MIN_SIDE_PX = 0.01
-"""A rectangle with a side shorter than this (pixels) is zero-size: dropped and counted, like a NaN one."""
-
-
-def rects_from_corners(path, corners: np.ndarray, first_lines: np.ndarray, per_line: int = 4) -> np.ndarray:
-    """(N, 5) grasps ``[x, y, w, h, theta]`` from the (N, 4, 2) corners read from the file ``path``.
-
-    The rule for every corner file (Cornell ``cpos``/``cneg``, NeuroGrasp
-    labels), p0 -> p1 the opening edge, either winding:
-
-    * a rectangle with a NaN or inf corner, or a zero-size one (a side under
-      ``MIN_SIDE_PX`` = 0.01 px), is dropped; one UserWarning per file gives
-      the counts (real Cornell files have NaN rows);
-    * a corner beyond ``checks.MAX_PIXELS`` (1e6 px), or four corners that
-      are not a rectangle (a corner more than ``RECT_ANGLE_TOL_DEG`` = 5
-      degrees from square, or opposite sides differing by more than 5 % of
-      the longer or 1 px, whichever is more) raise ValueError naming the
-      file and the rectangle's first line: such a file is corrupt or its
-      lines are out of step.
-
-    first_lines: (N,) the 1-based line of each rectangle's first corner;
-    per_line: corners per line (4 for NeuroGrasp's one-rectangle lines, where
-    the line named is the rectangle's line).
-    """
-    from course_lib.grasp import from_corners  # here, not at import: grasp imports nothing of ours
-
-    corners = np.asarray(corners, dtype=np.float64).reshape(-1, 4, 2)
-    n = len(corners)
-    finite = np.all(np.isfinite(corners), axis=(1, 2))
-    with np.errstate(invalid="ignore"):
-        huge = finite & np.any(np.abs(corners) > checks.MAX_PIXELS, axis=(1, 2))
-    if huge.any():
-        i = int(np.flatnonzero(huge)[0])
-        raise ValueError(f"{path}, line {int(first_lines[i])}: a corner is beyond {checks.MAX_PIXELS:g} px: "
-                         f"{corners[i].tolist()}")
-    c = np.where(finite[:, None, None], corners, 0.0)
-    edges = np.roll(c, -1, axis=1) - c  # e_k = p_{k+1} - p_k
-    sides = np.hypot(edges[..., 0], edges[..., 1])  # (N, 4)
-    zero = finite & (sides.min(axis=1) < MIN_SIDE_PX)
-    keep = finite & ~zero
-    if keep.any():
-        e, s = edges[keep], sides[keep]
-        cos = np.abs(np.sum(e * np.roll(e, -1, axis=1), axis=2)) / (s * np.roll(s, -1, axis=1))
-        rel, px = RECT_SIDE_TOL
-        diff = np.abs(s[:, :2] - s[:, 2:])
-        allowed = np.maximum(rel * np.maximum(s[:, :2], s[:, 2:]), px)
-        skew = np.any(cos > np.sin(np.radians(RECT_ANGLE_TOL_DEG)), axis=1) | np.any(diff > allowed, axis=1)
-        if skew.any():
-            j = int(np.flatnonzero(skew)[0])
-            i = int(np.flatnonzero(keep)[j])
-            angle = float(np.degrees(np.arcsin(min(1.0, cos[j].max()))))
-            raise ValueError(
-                f"{path}, line {int(first_lines[i])}: these four corners are not a rectangle (a corner is "
-                f"{angle:.1f} deg off square; sides {np.round(s[j], 2).tolist()} px); the tolerance is "
-                f"{RECT_ANGLE_TOL_DEG:g} deg and opposite sides within {rel:.0%} or {px:g} px"
-            )
-    dropped = n - int(keep.sum())
-    if dropped:
-        parts = []
-        if (~finite).any():
-            parts.append(f"{int((~finite).sum())} with NaN corners")
-        if zero.any():
-            parts.append(f"{int(zero.sum())} of zero size (a side under {MIN_SIDE_PX:g} px)")
-        warnings.warn(f"{path}: dropped {dropped} of {n} rectangles: {' and '.join(parts)}", stacklevel=3)
-    if not keep.any():
-        return np.zeros((0, 5))
-    return checks.check_grasps(from_corners(corners[keep]), name=str(path))
 
 
 # --------------------------------------------------------------------------- GraspLab builds

@@ -18,6 +18,10 @@ module reads and writes GraspLab's directory layout for such a sequence:
 Events are ``EVENT_DTYPE`` arrays (re-exported here from
 ``course_lib.eventtypes``): t int64 microseconds, x, y uint16, p +1/-1,
 sorted by t.
+
+The module stays one file (about 540 lines): it is one layout, whose
+readers and writers (events, timestamps, labels, the whole sequence) share
+its time-format rules and are only used together.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ import numpy as np
 
 from course_lib import checks
 from course_lib.datasets import _fileio as _io
+from course_lib.datasets.cornell_rects import rects_from_corners
 from course_lib.eventtypes import EVENT_DTYPE, as_events
 from course_lib.grasp import as_grasps, to_corners
 
@@ -269,13 +274,13 @@ def load_labels(path: os.PathLike | str) -> np.ndarray:
     """(N, 5) grasps from a label file of ``x1 y1 x2 y2 x3 y3 x4 y4`` lines (p0 -> p1 the opening).
 
     The rectangles follow the rule of ``cornell.load_rects``
-    (``_fileio.rects_from_corners``): a NaN/inf or zero-size rectangle is
+    (``cornell_rects.rects_from_corners``): a NaN/inf or zero-size rectangle is
     dropped with one warning per file giving the counts; corners beyond 1e6
     px or that are not a rectangle (5 degrees, 5 % / 1 px) raise ValueError
     naming the file and line, as does a line that is not 8 numbers.
     """
     values, lines = _io.read_float_rows(path, 8)
-    return _io.rects_from_corners(path, values.reshape(-1, 4, 2), lines)
+    return rects_from_corners(path, values.reshape(-1, 4, 2), lines)
 
 
 def save_labels(path: os.PathLike | str, g, overwrite: bool = False) -> Path:
