@@ -29,6 +29,10 @@ missing reading in a depth *file* is a loader's business: the readers in
 them in ``meta['depth_missing']`` before the array reaches ``check_depth``,
 which accepts no NaN.
 
+The module is one file by design (about 600 lines, most of them the rules'
+docstrings): it is the single gate at the boundary, so every convention's
+rule is found in one place and no module keeps a private copy.
+
 >>> check_sensor_size((260, 346))
 (260, 346)
 >>> check_sensor_size("260x346")

@@ -63,6 +63,9 @@ names that lived here, stay importable from this module.  A checkpoint
 (:meth:`LenzDetector.save`, :meth:`LenzDetector.from_checkpoint`) is read
 with ``course_lib.train.read_state``: integrity, finiteness and every
 tensor's shape are checked, and a bad file is a ValueError naming it.
+The module stays one file (about 500 lines, a fifth of them this
+docstring): the detector class, its search settings and its checkpoint
+state are one idea.
 
 >>> from course_lib.datasets import load
 >>> det = LenzDetector.from_checkpoint(DEFAULT_CHECKPOINT)
