@@ -608,3 +608,24 @@ def test_input_checks_give_exact_messages():
         emu.emulate(f[:2], np.array([2, 30]))
     wide = DVSEmulator().emulate(np.zeros((2, 1, 65535), np.uint8), np.array([0, 10]))
     assert wide.size == 0
+
+
+@pytest.mark.parametrize("name, bad", [("pos_thres", 0.0), ("neg_thres", -0.1), ("sigma_thres", -1.0),
+                                       ("cutoff_hz", float("inf")), ("leak_rate_hz", -1.0),
+                                       ("shot_noise_rate_hz", float("nan")), ("refractory_us", -1), ("seed", 1.5),
+                                       ("leak_jitter_frac", -0.1), ("lin_log_dn", 0.0)])
+def test_each_parameter_is_named_in_its_error(name, bad):
+    with pytest.raises(ValueError, match=f"^{name}: expected "):
+        DVSEmulator(**{name: bad})
+
+
+def test_threshold_pattern_is_the_seeds_own_stream():
+    """Thresholds are max(N(C, sigma), 0.01) drawn from SeedSequence(seed, spawn_key=(0,)): ON first, then OFF."""
+    emu = DVSEmulator(sigma_thres=0.05, seed=7)
+    emu.emulate(np.full((1, 3, 4), 50.0), np.array([0]))
+    rng = np.random.default_rng(np.random.SeedSequence(7, spawn_key=(0,)))
+    on, off = np.maximum(rng.normal(0.2, 0.05, 12), 0.01), np.maximum(rng.normal(0.2, 0.05, 12), 0.01)
+    np.testing.assert_array_equal(emu.thresholds[0].ravel(), on)
+    np.testing.assert_array_equal(emu.thresholds[1].ravel(), off)
+    with pytest.raises(ValueError, match="^lin_log_dn: expected a finite number > 0"):
+        lin_log(np.ones(3), lin_log_dn=0)
