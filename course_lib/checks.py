@@ -1,4 +1,4 @@
-"""The one set of input validators for GraspLab's conventions (see docs / DESIGN "Conventions").
+"""The one set of input validators for GraspLab's conventions (docs/conventions.md).
 
 Every public function of ``course_lib`` checks its arguments here, once, at
 the boundary; the code behind it trusts what these return.  Each convention
@@ -537,7 +537,7 @@ def _check_objects(objects, name: str, shape) -> None:
 
 
 def check_sample(sample, name: str = "sample", keys=("rgb", "depth", "K")) -> dict:
-    """A sample dict (DESIGN "A sample"), returned as is, or ValueError naming ``name`` and the key.
+    """A sample dict (docs/conventions.md, "A sample"), returned as is, or ValueError naming ``name`` and the key.
 
     Every key in ``keys`` must be present.  Each present key of the
     convention is checked: ``rgb`` (``check_rgb``), ``depth`` and

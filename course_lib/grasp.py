@@ -1,6 +1,6 @@
 """Grasp rectangles: the 5-D form ``[x, y, w, h, theta]`` and its four corners.
 
-Convention (see DESIGN.md):
+Convention (see docs/conventions.md):
 
 * ``x, y``: the centre in pixels, x to the right, y down.
 * ``w``: the gripper opening, measured along the closing direction.

@@ -1,6 +1,6 @@
 """Interactive apps for the notebooks: thin ipywidgets shells over the pure views.
 
-The rule (DESIGN.md): a widget callback makes ONE call into a view of
+The rule (docs/conventions.md): a widget callback makes ONE call into a view of
 :mod:`course_lib.views` and sets an ``ipywidgets.Image`` or ``HTML`` value;
 the factory functions check their arguments there too (each view has an
 ``explorer_settings``-style function).  So everything a widget shows can be

@@ -7,7 +7,7 @@ as UTF-16 and friends, inserted junk), writes it in place, calls the loader,
 and puts the original back.  ``run_loader`` then requires one of two
 outcomes:
 
-* a value that meets DESIGN's conventions (the test's ``validate`` checks it
+* a value that meets the conventions of docs/conventions.md (the test's ``validate`` checks it
   with ``course_lib.checks``), or
 * a ValueError / FileNotFoundError whose message names the mutated file.
 
@@ -170,7 +170,7 @@ class Restore:
 
 
 def valid_grasps(g):
-    """(N, 5) grasps meeting DESIGN: ``checks.check_grasps`` and theta in [-pi/2, pi/2)."""
+    """(N, 5) grasps meeting the conventions: ``checks.check_grasps`` and theta in [-pi/2, pi/2)."""
     import numpy as np
 
     from course_lib import checks
@@ -181,7 +181,7 @@ def valid_grasps(g):
 
 
 def valid_sample(s, keys=("rgb", "depth", "K", "grasps", "objects", "meta")):
-    """A sample dict meeting DESIGN: ``checks.check_sample`` with ``keys`` required, and a counted depth_missing."""
+    """A sample dict meeting the conventions: ``checks.check_sample`` with ``keys`` required, and a counted depth_missing."""
     from course_lib import checks
 
     checks.check_sample(s, keys=keys)

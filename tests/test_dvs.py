@@ -421,7 +421,7 @@ def test_upsample_static_and_brightness_change_are_log_blended():
 
 
 def test_the_package_exports_designs_names():
-    """course_lib.dvs keeps DESIGN's names after the split into emulator and upsample modules."""
+    """course_lib.dvs keeps the public names of docs/conventions.md after the split into emulator and upsample modules."""
     from course_lib import dvs
 
     for name in ("DVSEmulator", "PRESETS", "from_preset", "lin_log", "upsample"):

@@ -1,7 +1,7 @@
 """Fuzz: Cornell corner files (``cornell.load_rects``) and NeuroGrasp label files (``neurograsp.load_labels``).
 
 Each example mutates a valid file (see tests/fuzz_mutations.py); the loader
-must give grasps meeting DESIGN's conventions or a ValueError /
+must give grasps meeting the conventions of docs/conventions.md or a ValueError /
 FileNotFoundError naming the file.
 """
 

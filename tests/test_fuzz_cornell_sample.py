@@ -4,7 +4,7 @@ whose depth comes from the point cloud ``pcdXXXX.txt``.
 Each example mutates one file of the sample: its bytes (tests/fuzz_mutations.py),
 or, for the images, its values (depth set to NaN, inf, -1, 1e30, 5e29 ...;
 mask ids changed; a frame of another size).  ``load_sample`` must give a
-sample meeting DESIGN's conventions (``checks.check_sample``) or a
+sample meeting the conventions of docs/conventions.md (``checks.check_sample``) or a
 ValueError / FileNotFoundError naming the mutated file.
 """
 

@@ -2,7 +2,7 @@
 
 Each example mutates one file of a small scene: its bytes
 (tests/fuzz_mutations.py) or, for the depth TIFFs, its values (NaN, inf,
--1, 1e30, 5e29 ...).  The loader must give a sample meeting DESIGN's
+-1, 1e30, 5e29 ...).  The loader must give a sample meeting the
 conventions or a ValueError / FileNotFoundError naming the mutated file.
 """
 

@@ -6,7 +6,7 @@ its key) by a drawn JSON value (nested arrays, huge ints, NaN, strings such
 as "eye", objects ...), or mutates the file's bytes (tests/fuzz_mutations.py:
 UTF-16, truncation, junk ...), or writes a pathological document (100 000
 nested brackets, a 5000-digit int).  The loader must give samples meeting
-DESIGN's conventions or a ValueError / FileNotFoundError naming the file.
+the conventions of docs/conventions.md or a ValueError / FileNotFoundError naming the file.
 """
 
 import json

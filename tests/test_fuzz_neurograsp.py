@@ -2,7 +2,7 @@
 (``neurograsp.load_sequence``: events.txt, timestamps.txt, frames, labels, depth, meta.json).
 
 Each example mutates one file (tests/fuzz_mutations.py; depth TIFFs also by
-value).  The loader must give events / samples meeting DESIGN's conventions
+value).  The loader must give events / samples meeting the conventions of docs/conventions.md
 (``checks.check_events`` on the sensor, ``checks.check_sample``) or a
 ValueError / FileNotFoundError naming the mutated file.
 """

@@ -165,7 +165,7 @@ def test_iou_unchanged_by_common_translation(a, b, tx, ty):
 def test_iou_unchanged_by_common_rotation(a, b, point, phi):
     """A rigid turn of the whole scene: centres rotate about a point and phi adds to every theta.
 
-    This also checks that IoU reads theta in the DESIGN convention: with the
+    This also checks that IoU reads theta in the course convention: with the
     wrong sense, the centres and the rectangles would turn opposite ways.
     """
     np.testing.assert_allclose(iou(rotate_about(a, point, phi), rotate_about(b, point, phi)), iou(a, b), rtol=0, atol=1e-9)

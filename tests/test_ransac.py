@@ -133,6 +133,7 @@ def test_collinear_points_raise():
 # the two backends
 
 
+@pytest.mark.requires_open3d
 @pytest.mark.parametrize("seed, tilt", [(1, 2.0), (3, 10.0)])
 def test_numpy_and_open3d_agree(seed, tilt):
     """Open3D's segment_plane, same threshold, cap and probability: normals within 0.5 deg of each
@@ -159,6 +160,7 @@ def test_same_seed_same_result(backend):
     np.testing.assert_array_equal(m1, m2)
 
 
+@pytest.mark.requires_open3d
 def test_open3d_seed_holds_with_many_threads_and_keeps_the_callers_limit():
     """Open3D's workers share one generator, so with several threads one seed gave different
     planes on a busy machine; the backend runs segment_plane on one thread and puts the caller's

@@ -29,7 +29,7 @@ This module is the layout: finding, reading and writing a sample's files,
 and the dataset over a folder of them; it is one idea, so it stays one file
 (about 500 lines).  The corner files live in ``cornell_rects`` and the point
 cloud reader in ``pcd``; ``load_rects``, ``save_rects``, ``depth_from_pcd``
-and ``CORNELL_SHAPE`` are re-exported here, where DESIGN lists them.
+and ``CORNELL_SHAPE`` are re-exported here, where docs/conventions.md lists them.
 """
 
 from __future__ import annotations
@@ -285,7 +285,7 @@ def load_sample(root: os.PathLike | str, index: int) -> dict:
     The files ``pcdXXXX*`` are found by name anywhere under ``root`` (a
     complete set as ``save_sample`` writes it, in its folder, is used
     without searching the tree).
-    Returns the DESIGN sample dict:
+    Returns the course sample dict:
 
     * ``rgb`` (H, W, 3) uint8; ``depth`` (H, W) float32 metres, from
       ``pcdXXXXd.tiff`` if present, else from the point cloud

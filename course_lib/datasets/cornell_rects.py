@@ -1,7 +1,7 @@
 """Grasp rectangles given by their corners: Cornell's corner files and the rule for any corners read from a file.
 
 Cornell's ``pcdXXXXcpos.txt`` / ``cneg.txt`` hold four lines of ``x y``
-(pixels) per rectangle, p0 -> p1 the opening edge (DESIGN's convention);
+(pixels) per rectangle, p0 -> p1 the opening edge (the convention of docs/conventions.md);
 ``course_lib.datasets.cornell`` re-exports ``load_rects`` and ``save_rects``.
 ``rects_from_corners`` is the sanity rule every corner file goes through
 (these files, and NeuroGrasp's label lines in ``neurograsp.load_labels``).

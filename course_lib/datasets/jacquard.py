@@ -11,7 +11,7 @@ Files of a scene ``<prefix>`` (e.g. ``.../1a2b.../0_1a2b...``):
 * ``<prefix>_grasps.txt``: one grasp a line, ``x;y;theta;opening;jaw``
   (pixels, theta in degrees).
 
-Jacquard's angle turns the other way from ours (DESIGN: counter-clockwise on
+Jacquard's angle turns the other way from ours (docs/conventions.md: counter-clockwise on
 screen), so ``theta = normalize_angle(-radians(theta_deg))``, as GG-CNN
 reads it.  Jacquard states no negatives, so samples have no ``neg_grasps``.
 

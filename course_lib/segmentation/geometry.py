@@ -1,6 +1,6 @@
 """Depth images as 3-D points: the pinhole back-projection and surface normals.
 
-Conventions (DESIGN.md): ``depth`` is (H, W) float32 metres with 0.0 for a
+Conventions (docs/conventions.md): ``depth`` is (H, W) float32 metres with 0.0 for a
 missing reading; ``K`` is the 3x3 pinhole matrix [[fx, 0, cx], [0, fy, cy],
 [0, 0, 1]].  The camera frame is OpenCV's: X right, Y down, Z forward (out of
 the camera).  Pixel ``[v, u]`` (row v, column u) with depth Z is the point

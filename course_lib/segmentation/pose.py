@@ -109,7 +109,7 @@ def grasp_pose_3d(grasp, depth, K, plane=None, normals=None, *, pregrasp_m: floa
                   table_margin_m: float = 0.01, exclude_table: bool = True, smooth_px: int = 3) -> GraspPose:
     """The 3-D gripper pose of a grasp rectangle, from the depth under it (see the module docstring).
 
-    grasp: (5,) ``[x, y, w, h, theta]`` in pixels and radians (DESIGN
+    grasp: (5,) ``[x, y, w, h, theta]`` in pixels and radians (docs/conventions.md
     convention; a (1, 5) array is accepted; w, h > 0).  depth: (H, W) float
     metres, 0.0 missing, every value finite and in [0, 10] m
     (``course_lib.checks.check_depth``: NaN, inf, negative or larger values

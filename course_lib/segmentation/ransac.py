@@ -191,9 +191,9 @@ def _open3d_ransac(pts, threshold_m, iterations, probability, seed):
     """Open3D's ``segment_plane`` on the same points: (plane, inlier mask)."""
     from course_lib.optional import import_open3d
 
-    o3d = import_open3d()
     if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or seed < 0:
         raise ValueError(f"seed: backend='open3d' needs a non-negative integer seed, got {seed!r}")
+    o3d = import_open3d()
     o3d.utility.random.seed(int(seed))  # without it segment_plane differs from run to run
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
     # segment_plane draws its samples from one generator shared by TBB worker threads, so with

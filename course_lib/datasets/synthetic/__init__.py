@@ -14,7 +14,7 @@ graspable part (the chord of the footprint there, no wider than
 
 Public functions
 ----------------
-* :func:`render_scene` -- one sample dict (the DESIGN sample, plus extras);
+* :func:`render_scene` -- one sample dict (the course sample, plus extras);
 * :func:`render_sequence` -- a camera sliding over one scene, frames at
   1 kHz or more, with RGB frames, depth and labels at a lower rate;
 * :func:`render_event_sample` -- one sample with the DVS events of the
@@ -32,7 +32,7 @@ Table frame: metres, table plane z = 0, z up; the camera is above the
 origin at the start.  Camera frame: OpenCV (X right, Y down, Z forward).
 Looking straight down, table x is image right and table y is image up.
 Pixel centres are at integer coordinates (pixel ``[r, c]`` is at
-x = c, y = r).  Grasps follow DESIGN: ``[x, y, w, h, theta]`` with w the
+x = c, y = r).  Grasps follow docs/conventions.md: ``[x, y, w, h, theta]`` with w the
 opening along the closing direction, h the jaw size and theta the opening
 direction counter-clockwise on screen in [-pi/2, pi/2).  See ``render``
 for the ray-casting method and ``shapes`` for the geometry.

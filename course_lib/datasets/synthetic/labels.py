@@ -5,7 +5,7 @@ direction, ``shapes.make_object``); ``grasps_3d`` measures the chord of the
 footprint through each, sizes the opening from it, drops grasps whose
 fingers would land on an object, and sorts the rest into positives and
 negatives ('too_wide', 'wrong_angle', 'off_object').  ``project_grasps``
-turns them into DESIGN's pixel rectangles ``[x, y, w, h, theta]`` for one
+turns them into the course's pixel rectangles ``[x, y, w, h, theta]`` for one
 camera pose, keeping those whose centre pixel shows their object.
 """
 

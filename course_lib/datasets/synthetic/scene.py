@@ -3,7 +3,7 @@
 ``make_scene`` draws everything that does not depend on where the camera is
 (objects and poses, textures, lighting, the light condition, depth loss,
 the grasps in the table frame) into a ``Scene``; ``sample_at`` renders the
-DESIGN sample dict from one camera centre (``render.cast`` the rays, shade,
+course sample dict from one camera centre (``render.cast`` the rays, shade,
 add sensor noise, project the grasps).  ``render_scene`` is the two with the
 camera at its start; ``motion`` and ``events`` move the camera.
 """
