@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 from course_lib import events as E
 from course_lib.events import encodings as ENC
-from course_lib.events.slicing import INT64_MAX, INT64_MIN
+from course_lib.events.slicing import INT64_MAX, INT64_MIN, check_time
 from course_lib.eventtypes import EVENT_DTYPE
 
 SETTINGS = settings(max_examples=60, deadline=None)
@@ -691,3 +691,131 @@ def test_as_events_converts_and_checks_by_the_one_rule():
     assert as_events(UNSORTED, check_sorted=False) is UNSORTED
     with pytest.raises(ValueError, match=r"^ev\['p'\]\[1\] = 0"):
         as_events(BAD_P, check_sorted=False)
+
+
+# ------------------------------------------- from the mutation run (issue 9, section 4b)
+# Each test below pins down a behaviour a surviving mutant of course_lib/events/ changed.
+
+TONIC_INT_P = [("x", "<i2"), ("y", "<i2"), ("t", "<i8"), ("p", "<i2")]
+
+
+def test_time_surface_default_tau_and_inclusive_t_ref():
+    """The default tau is 50 000 µs: an event 50 000 µs before t_ref decays to exp(-1) = 0.36788 exactly
+    (in float32).  t_ref is inclusive and nothing after it counts: with events at 0 and 1 on one pixel
+    and t_ref = 0 the pixel is exp(0) = 1 (the event at 1 is ignored).  t_ref == t0 is allowed."""
+    ev = events([(0, 0, 0, 1), (1, 0, 0, 1)])
+    assert E.time_surface(ev[:1], (1, 1), t_ref=50_000, polarity="merged")[0, 0] == np.float32(math.exp(-1))
+    assert E.time_surface(ev, (1, 1), t_ref=0, polarity="merged")[0, 0] == 1.0
+    assert E.time_surface(ev, (1, 1), t_ref=1, t0=1, polarity="merged")[0, 0] == 1.0
+    assert E.time_surface(ev, (1, 1), t_ref=0, t0=0, polarity="merged")[0, 0] == 1.0
+
+
+@pytest.mark.parametrize(
+    "call, match",
+    [
+        (lambda: E.time_surface(GOLDEN, (2, 3), tau_us="slow"), r"^tau_us"),
+        (lambda: E.time_surface(GOLDEN, (2, 3), t0=1.5), r"^t0: expected whole microseconds"),
+        (lambda: E.windows(GOLDEN, duration_us=10, overlap_us=1.5), r"^overlap_us: expected whole"),
+        (lambda: E.windows(GOLDEN, duration_us=10, overlap_us=None), r"^overlap_us: expected whole"),
+        (lambda: E.slice_time(np.zeros(3), 0, 1, check=False), r"^ev: expected .* got float64$"),
+        (lambda: E.slice_time([1, 2], 0, 1, check=False), r"^ev: expected .* got <class 'list'>$"),
+        (lambda: E.to_uint8(np.array([1 + 2j])), r"^frame: expected a real numeric array, got dtype complex128"),
+        (lambda: E.to_uint8(np.array(["a"])), r"^frame: expected a real numeric array"),
+        (lambda: E.to_uint8(np.array([np.nan], dtype=np.float32)), r"^frame: contains NaN"),
+        (lambda: E.from_tonic(np.zeros((2, 2), TONIC_LAYOUT)), r"^arr: expected a 1-D event array, got shape \(2, 2\)"),
+        (lambda: E.from_tonic(np.zeros(2, [("x", "<i2"), ("y", "<i2"), ("t", "<i8"), ("p", "<f4")])),
+         r"^arr\['p'\]: expected bool or integer polarities, got float32"),
+        (lambda: E.from_tonic(np.array([(0, 0, 0, 0), (0, 0, 1, 1), (0, 0, 2, 5)], TONIC_INT_P)),
+         r"^arr\['p'\]\[2\] = 5 is not a polarity"),
+        (lambda: E.from_tonic(np.array([(0, 0, 0, 1), (0, 0, 1, 7), (0, 0, 2, -1)], TONIC_INT_P)),
+         r"^arr\['p'\]\[1\] = 7 is not a polarity"),
+        (lambda: E.from_tonic(np.array([(65536, 0, 0, True)], [("x", "<i4"), ("y", "<i2"), ("t", "<i8"), ("p", "?")])),
+         r"^arr\['x'\]\[0\] = 65536 is outside \[0, 65535\]"),
+        (lambda: E.from_tonic_sensor_size(5), r"^sensor_size: expected tonic's \(W, H, P\), got 5"),
+        (lambda: E.from_tonic_sensor_size((346.0, 260, 2)), r"^sensor_size: expected tonic's \(W, H, P\), three"),
+        (lambda: E.to_tonic(events([(0, 32768, 0, 1)])), r"^ev\['x'\]\[0\] = 32768 does not fit"),
+        (lambda: E.to_tonic(events([(0, 32767, 0, 1), (1, 40000, 0, 1)])), r"^ev\['x'\]\[1\] = 40000 does not fit"),
+    ],
+)
+def test_bad_input_messages_name_the_argument_and_the_value(call, match):
+    """The argument, and where it applies the first offending index and value, in the message."""
+    with pytest.raises(ValueError, match=match):
+        call()
+
+
+
+def test_check_time_converts_whole_floats():
+    """A whole float is a time (1000.0 -> 1000, -0.0 -> 0); one below -2^63 is refused like an int."""
+    assert check_time(1000.0, "t0") == 1000 and type(check_time(1000.0, "t0")) is int
+    assert check_time(-0.0, "t0") == 0
+    with pytest.raises(ValueError, match=r"^t0"):
+        check_time(-(2.0**64), "t0")
+    with pytest.raises(ValueError, match=r"^t0: expected whole"):
+        check_time(float("inf"), "t0")
+
+
+def test_tonic_limits_are_inclusive():
+    """to_tonic: x = 32767 (int16's max) fits, 32768 does not (above).  from_tonic: x, y up to 65535 pass,
+    and t is not held to [0, 65535] (70 000 µs is a time); p = 1 alone (P = 1 sensors) passes."""
+    assert E.to_tonic(events([(0, 32767, 32767, 1)]))[["x", "y"]].tolist() == [(32767, 32767)]
+    big = np.array([(65535, 65535, 70_000, True)], [("x", "<i4"), ("y", "<i4"), ("t", "<i8"), ("p", "?")])
+    assert E.from_tonic(big).tolist() == [(70_000, 65535, 65535, 1)]
+    assert E.from_tonic_sensor_size((346, 260, 1)) == (260, 346)
+
+
+def test_from_tonic_accepts_array_likes():
+    """Anything np.asarray turns into a structured array is accepted (here an object with __array__)."""
+
+    class Wrapped:
+        def __init__(self, a):
+            self.a = a
+
+        def __array__(self, dtype=None, copy=None):
+            return self.a
+
+    arr = np.array([(3, 4, 10, True), (1, 2, 20, False)], TONIC_LAYOUT)
+    assert E.from_tonic(Wrapped(arr)).tolist() == [(10, 3, 4, 1), (20, 1, 2, -1)]
+
+
+def test_voxel_grid_default_has_five_bins():
+    assert E.voxel_grid(GOLDEN, (2, 3)).shape == (5, 2, 3)
+
+
+def test_counts_on_a_sensor_wider_than_uint16_pixels():
+    """y * W + x is taken in intp: on a 300 x 300 sensor pixel (299, 299) has flat index 89 999 > 65 535,
+    which uint16 arithmetic would wrap to 24 463 (pixel (81, 163))."""
+    ev = events([(0, 299, 299, 1), (1, 0, 299, -1)])
+    frame = E.count_frame(ev, (300, 300), polarity="sum")
+    assert frame[299, 299] == 1 and frame[299, 0] == 1 and frame.sum() == 2
+    ts = E.time_surface(ev, (300, 300), t_ref=1, tau_us=1, polarity="merged")
+    assert ts[299, 0] == 1.0 and ts[299, 299] == np.float32(math.exp(-1)) and np.count_nonzero(ts) == 2
+
+
+def test_one_window_ending_past_int64_max():
+    """A single duration window whose end passes 2^63 - 1 keeps its exact Python-int end (no wrap)."""
+    T = INT64_MAX - 10
+    ws = E.windows(events([(T, 0, 0, 1)]), duration_us=100)
+    assert [(w.t0, w.t1, len(w.events)) for w in ws] == [(T, T + 100, 1)]
+
+
+def test_windows_empty_stream_with_t0_only():
+    """An empty stream with only t0 given makes no windows (nothing to hold)."""
+    assert E.windows(GOLDEN[:0], duration_us=10, t0=5) == []
+
+
+def test_window_limit_messages_and_count_after_t0():
+    """The refusal names the span: events at 0 and 1 000 000 with 1 µs windows ask for 1 000 001 windows
+    over [0, 1000001).  By count, the limit is on the events of [t0, t1) only: 500 002 events at
+    t = 0..500 001 with t0 = 500 000 leave two events (two windows, not a refusal); 1 000 002 events
+    with t0 = 1 leave 1 000 001 (refused, and the message says so)."""
+    ev = events([(0, 0, 0, 1), (1_000_000, 0, 0, 1)])
+    with pytest.raises(ValueError, match=r"^duration_us = 1 \(stride 1\) over \[0, 1000001\) gives 1000001 windows, "
+                                         r"more than MAX_WINDOWS = 1,000,000; use longer windows or a shorter span"):
+        E.windows(ev, duration_us=1)
+    long = np.zeros(1_000_002, EVENT_DTYPE)
+    long["t"] = np.arange(long.size)
+    long["p"] = 1
+    ws = E.windows(long[:500_002], count=1, t0=500_000)
+    assert [(w.t0, w.t1) for w in ws] == [(500_000, 500_001), (500_001, 500_002)]
+    with pytest.raises(ValueError, match=r"^count = 1 over 1000001 events gives 1000001 windows"):
+        E.windows(long, count=1, t0=1)
