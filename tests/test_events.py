@@ -695,6 +695,20 @@ def test_as_events_converts_and_checks_by_the_one_rule():
 
 # ------------------------------------------- from the mutation run (issue 9, section 4b)
 # Each test below pins down a behaviour a surviving mutant of course_lib/events/ changed.
+# The 49 survivors left are equivalent (same output for every valid input):
+# * OFF offset `idx -= HW * (p < 0)` (negative indices wrap to the same slot in ufunc.at and in
+#   fancy assignment) and `p <= 0` / `p < 1` for `p < 0` (p is only -1 or +1); `frac / p` for `frac * p`;
+#   `p >= 0` for `p > 0` in to_tonic (same reason);
+# * dtype=None where numpy infers the same dtype (int64 for INT64_MIN and arange, float64 for zeros and
+#   astype), casting="unsafe" dropped where the cast is safe anyway (uint16 into intp), `split=None` or
+#   `check=None` (falsy like False), allow_none=None, side="left" dropped (the default), check_events
+#   without "ev" (the default name), counts in float64 in the reference (exact below 2^53);
+# * _duration_windows: a changed test of which path to take (the int64 path and the exact Python-int
+#   path give the same windows); time_surface's `k + i0` buffer (i0 is always 0 when t[i0] == -2^63);
+# * voxel_grid: a bigger spare bin, `a = b = 1` or `scale = 1.0` where every t - a is 0, and the clip
+#   of tau to n_bins - 1 removed or loosened (tau exceeds it by a few ulps at most: invisible in float32);
+# * from_tonic: np.asarray on an ndarray (returns it), 2 * p - 1 in float64 (exact, stored as int8);
+#   to_uint8's isnan test on integer dtypes (all False).
 
 TONIC_INT_P = [("x", "<i2"), ("y", "<i2"), ("t", "<i8"), ("p", "<i2")]
 
