@@ -545,3 +545,193 @@ def test_readable_refit_selects_the_fast_fits_inliers_for_a_hypothesis(seed, thr
     fast_plane = -fast_plane if fast_plane[3] < 0 else fast_plane
     assert np.array_equal(inliers, fast_inliers)
     assert np.allclose(plane, fast_plane, atol=1e-9)
+
+
+# ----------------------------------------------------------------------------- from the mutation run (issue 9, 4b)
+
+
+def _grid_with_threshold_points():
+    """25 points on Z = 1 (a 5 x 5 grid, x, y in {-2..2} m) and 2 points exactly 0.25 m off it, at
+    (0.5, 0.5, 1.25) and (-0.5, -0.5, 0.75).  Every coordinate is a binary fraction, so the distances
+    0.25 are exact in float64 and float32, and the centroid is exactly (0, 0, 1)."""
+    g = np.arange(-2.0, 3.0)
+    grid = np.c_[np.repeat(g, 5), np.tile(g, 5), np.ones(25)]
+    return np.r_[grid, [[0.5, 0.5, 1.25], [-0.5, -0.5, 0.75]]]
+
+
+def test_a_point_exactly_at_the_threshold_is_not_an_inlier():
+    """Inlier means |distance| < threshold_m, strictly: with threshold_m = 0.25 the two points at
+    exactly 0.25 m are out, in the search's count, the refit's selection and the final mask.  So the
+    plane is exactly Z = 1 ([0, 0, -1, 1]; the 25 grid points refitted, not pulled 0.25/27 m by the
+    two), the inliers are the 25 grid points, and the stopping rule saw the best ratio w = 25/27:
+    needed = ceil(log(1 - 0.99) / log(1 - (25/27)^3)) = ceil(-4.6052 / log(0.20617)) = ceil(2.9164) = 3
+    (probability 0.99 as passed, not the default 0.999, which would give ceil(4.3746) = 5)."""
+    pts = _grid_with_threshold_points()
+    plane, inl, info = fit_plane_ransac(pts, threshold_m=0.25, probability=0.99, return_info=True)
+    np.testing.assert_allclose(plane, [0.0, 0.0, -1.0, 1.0], atol=1e-12)
+    assert inl.tolist() == [True] * 25 + [False, False]
+    assert info["needed"] == 3 and info["inlier_ratio"] == 25 / 27
+    # the readable twin: the same strict test in the trace's count and in refit_plane
+    trace = ransac_trace(pts, threshold_m=0.25, iterations=30, seed=0)
+    assert trace[-1].best_inliers == 25
+    assert all(s.n_inliers == np.count_nonzero(np.abs(signed_distance(pts, s.plane)) < 0.25)
+               for s in trace if s.plane is not None)
+    refit, refit_inl = refit_plane(pts, Z1, 0.25)
+    np.testing.assert_allclose(refit, Z1, atol=1e-12)
+    assert refit_inl.tolist() == [True] * 25 + [False, False]
+
+
+def test_exactly_three_points_are_enough():
+    """Three valid points define one plane: (0,0,1), (1,0,1), (0,1,1) give Z = 1, [0, 0, -1, 1], all
+    three inliers, from both the fast fit and the trace (a NaN row beside them is left out)."""
+    three = np.array([[0, 0, 1.0], [1, 0, 1.0], [0, 1, 1.0], [np.nan, 0, 1.0]])
+    plane, inl = fit_plane_ransac(three)
+    np.testing.assert_allclose(plane, Z1, atol=1e-12)
+    assert inl.tolist() == [True, True, True, False]
+    trace = ransac_trace(three, iterations=20)
+    assert trace[-1].n_points == 3 and trace[-1].best_inliers == 3
+    np.testing.assert_allclose(trace[-1].best_plane, Z1, atol=1e-12)
+    np.testing.assert_allclose(least_squares_plane(three), Z1, atol=1e-12)
+    refit, refit_inl = refit_plane(three, Z1, 0.01)  # a hypothesis with exactly 3 inliers can be refitted
+    np.testing.assert_allclose(refit, Z1, atol=1e-12)
+    assert refit_inl.dtype == bool and refit_inl.tolist() == [True, True, True, False]
+
+
+def test_one_is_a_valid_count_for_iterations_batch_and_score_points():
+    """iterations, batch and score_points must be >= 1, and 1 is allowed: one hypothesis, scored on
+    one point (which is on it), so the fit is the plane through the one sample, refitted."""
+    pts, _ = _trace_cloud(0, 50, 0)
+    _, _, info = fit_plane_ransac(pts, iterations=1, batch=1, score_points=1, return_info=True)
+    assert info["iterations"] == 1
+
+
+def test_repeated_points_are_skipped_not_the_end_of_the_search():
+    """60 copies of one point and 4 other points, all on Z = 1: most samples repeat a point and define
+    no plane (a whole first batch of 16 can be degenerate); the search skips them and goes on until a
+    sample of 3 distinct points gives Z = 1."""
+    pts = np.r_[np.tile([[0.0, 0.0, 1.0]], (60, 1)), [[1, 0, 1.0], [0, 1, 1.0], [1, 1, 1.0], [-1, 0, 1.0]]]
+    for seed in range(4):
+        plane, inl = fit_plane_ransac(pts, seed=seed)
+        np.testing.assert_allclose(plane, Z1, atol=1e-12)
+        assert inl.all()
+
+
+def test_scoring_on_a_subsample():
+    """With more points than score_points, hypotheses are scored on score_points points drawn without
+    replacement by np.random.default_rng(seed).choice(n, score_points, replace=False), first of all
+    draws.  On a noise-free plane holding the first 300 of 500 points, the best hypothesis is the
+    plane itself, so its score is the number of plane points in that subsample, and needed is
+    ransac_iterations(1 - that / score_points)."""
+    rng = np.random.default_rng(9)
+    table = np.c_[rng.uniform(-1, 1, (300, 2)), np.full(300, 0.8)]
+    clutter = rng.uniform([-1, -1, 0.3], [1, 1, 0.7], (200, 3))
+    pts = np.r_[table, clutter]
+    sub = np.random.default_rng(0).choice(500, size=100, replace=False)
+    assert len(np.unique(sub)) == 100
+    on_plane = int(np.count_nonzero(sub < 300))
+    plane, inl, info = fit_plane_ransac(pts, threshold_m=0.001, score_points=100, seed=0, return_info=True)
+    np.testing.assert_allclose(plane, [0, 0, -1, 0.8], atol=1e-9)
+    assert inl.tolist() == [True] * 300 + [False] * 200
+    assert info["needed"] == ransac_iterations(1 - on_plane / 100, 0.999)
+
+
+def test_trace_matches_the_fast_fit_up_to_score_points_points():
+    """Scoring every point draws no subsample, so with exactly score_points points the trace draws the
+    fast fit's samples and its refitted best is the fast fit's answer, to the last digit."""
+    pts, _ = _trace_cloud(5, 400, 200, noise_m=0.002)
+    plane, inl, info = fit_plane_ransac(pts, seed=2, score_points=len(pts), return_info=True)
+    trace = ransac_trace(pts, threshold_m=0.01, iterations=info["iterations"], seed=2)
+    refit, refit_inl = refit_plane(pts, trace[-1].best_plane, 0.01)
+    np.testing.assert_allclose(refit, plane, rtol=0, atol=1e-12)
+    assert np.array_equal(refit_inl, inl)
+
+
+def test_the_defaults():
+    """The documented defaults: threshold_m 0.01, iterations 1000, seed 0, batch 256, score_points
+    100 000: a noisy cloud of 100 001 points, 6% on the plane (the rule asks for far more than 1000
+    hypotheses, so the cap binds), gives the same plane and mask as with every default spelled out."""
+    rng = np.random.default_rng(10)
+    pts, _ = _cloud([0.05, 0.1, -1.0], 0.7, 6001, 94_000, 0.002, rng, lo=0.02, hi=0.6)
+    plane, inl, info = fit_plane_ransac(pts, return_info=True)
+    assert info["iterations"] == 1000 and info["needed"] > 1000
+    p2, inl2 = fit_plane_ransac(pts, threshold_m=0.01, iterations=1000, probability=0.999, seed=0,
+                                batch=256, score_points=100_000)
+    np.testing.assert_array_equal(plane, p2)
+    np.testing.assert_array_equal(inl, inl2)
+
+
+def test_the_search_stops_at_the_hypothesis_the_rule_asks_for():
+    """A batch is cut short at the rule's count: 40% on the plane, the rule asks for ~105 hypotheses
+    and exactly ceil(needed) are drawn, not the rest of the 16 + 32 + 64 = 112 the batches would hold."""
+    rng = np.random.default_rng(7)
+    pts, _ = _cloud([0.0, 0.1, -1.0], 0.6, 4000, 6000, 0.002, rng)
+    _, _, info = fit_plane_ransac(pts, iterations=100_000, return_info=True)
+    assert info["iterations"] == info["needed"] and 100 <= info["needed"] <= 110
+
+
+@pytest.mark.parametrize("kwargs, name", [
+    (dict(threshold_m=0.0), "threshold_m"), (dict(iterations=0), "iterations"), (dict(batch=0), "batch"),
+    (dict(score_points=0), "score_points"), (dict(probability=0.0), "probability"),
+    (dict(probability=1.0), "probability"), (dict(probability=1.5), "probability"),
+])
+def test_a_bad_parameter_is_named_first_even_before_the_search(kwargs, name):
+    """The message starts with the argument's name, and parameters are checked before any sampling:
+    on collinear points (where the search would fail with 'points: ... collinear') a bad parameter
+    is still what is reported."""
+    line = np.linspace(0, 1, 30)[:, None] * np.array([[1.0, 2.0, 3.0]])
+    with pytest.raises(ValueError, match=f"^{name}: "):
+        fit_plane_ransac(line, **kwargs)
+
+
+def test_bad_points_messages_name_points():
+    """Points that are not numbers, or not (N, 3): the message starts with 'points' (fast fit, trace,
+    signed_distance); a bad threshold for the trace starts with 'threshold_m'."""
+    words = np.array([["a", "b", "c"]] * 5)
+    with pytest.raises(ValueError, match="^points: expected numbers"):
+        fit_plane_ransac(words)
+    for call in (lambda: ransac_trace(words), lambda: signed_distance(words, Z1),
+                 lambda: signed_distance([[0, 0]], Z1), lambda: ransac_trace(np.zeros((10, 2)))):
+        with pytest.raises(ValueError, match="^points: "):
+            call()
+    for bad in (np.nan, np.inf, True):
+        with pytest.raises(ValueError, match="^threshold_m"):
+            ransac_trace(_grid_with_threshold_points(), threshold_m=bad)
+
+
+def test_nearly_collinear_is_relative_to_both_edges_from_the_first_point():
+    """(0,0,1), (1,0,1), (2,h,1): edges e1 = (1,0,0), e2 = (2,h,0) from the first point, |e1 x e2| = h,
+    |e1| |e2| ~ 2, so the sample is degenerate for h <= 2e-6: h = 1.5e-6 gives None, h = 3e-6 a plane
+    (Z = 1).  (Measured from the second point, the edge would be ~1 long and 1.5e-6 would pass.)"""
+    assert plane_from_points([[0, 0, 1.0], [1, 0, 1.0], [2, 1.5e-6, 1.0]]) is None
+    np.testing.assert_allclose(plane_from_points([[0, 0, 1.0], [1, 0, 1.0], [2, 3e-6, 1.0]]), Z1, atol=1e-12)
+
+
+def test_plane_angle_deg_shapes_and_messages():
+    """A (1, 4) row is a plane too (flattened); a 5-vector, a zero normal with a non-zero offset, or
+    a zero vector is refused with a message starting with the argument's name, a or b."""
+    assert plane_angle_deg(np.array([[0, 0, 1.0, 5]]), np.array([[0, 1.0, 0]])) == pytest.approx(90.0)
+    for bad in ([1.0, 0, 0, 0, 0], [0, 0, 0, 1.0], [0, 0, 0]):
+        with pytest.raises(ValueError, match="^a: "):
+            plane_angle_deg(bad, Z1)
+        with pytest.raises(ValueError, match="^b: "):
+            plane_angle_deg(Z1, bad)
+
+
+def test_trace_defaults_and_its_own_argument_checks():
+    """ransac_trace's defaults are threshold_m 0.01, 20 iterations, seed 0, probability 0.999; one
+    iteration is allowed.  On collinear points the search itself never fails (no step has a plane,
+    best_iteration stays 0), so a bad probability or iterations is reported for what it is, and the
+    message starts with the name."""
+    pts, _ = _trace_cloud(6, 300, 100, noise_m=0.004)
+    default = ransac_trace(pts)
+    spelled = ransac_trace(pts, threshold_m=0.01, iterations=20, seed=0, probability=0.999)
+    assert len(default) == 20
+    assert all(np.array_equal(a.sample, b.sample) and a.n_inliers == b.n_inliers and a.needed == b.needed
+               for a, b in zip(default, spelled))
+    assert len(ransac_trace(pts, iterations=1)) == 1
+    line = np.c_[np.linspace(0, 1, 20), np.zeros(20), np.ones(20)]
+    assert [s.best_iteration for s in ransac_trace(line, 0.01, 3)] == [0, 0, 0]
+    for kw, name in ((dict(probability=0.0), "probability"), (dict(probability=1.0), "probability"),
+                     (dict(probability=1.5), "probability"), (dict(iterations=0), "iterations")):
+        with pytest.raises(ValueError, match=f"^{name}"):
+            ransac_trace(line, **kw)
