@@ -572,8 +572,10 @@ def test_a_point_exactly_at_the_threshold_is_not_an_inlier():
     assert inl.tolist() == [True] * 25 + [False, False]
     assert info["needed"] == 3 and info["inlier_ratio"] == 25 / 27
     # the readable twin: the same strict test in the trace's count and in refit_plane
-    trace = ransac_trace(pts, threshold_m=0.25, iterations=30, seed=0)
-    assert trace[-1].best_inliers == 25
+    trace = ransac_trace(pts, threshold_m=0.25, iterations=30, seed=0, probability=0.99)
+    assert trace[-1].best_inliers == 25 and trace[-1].needed == 3
+    # many hypotheses tie at 25 (every grid triple is Z = 1): the best is the first of them
+    assert trace[-1].best_iteration == next(s.iteration for s in trace if s.n_inliers == 25)
     assert all(s.n_inliers == np.count_nonzero(np.abs(signed_distance(pts, s.plane)) < 0.25)
                for s in trace if s.plane is not None)
     refit, refit_inl = refit_plane(pts, Z1, 0.25)
@@ -735,3 +737,44 @@ def test_trace_defaults_and_its_own_argument_checks():
                      (dict(probability=1.5), "probability"), (dict(iterations=0), "iterations")):
         with pytest.raises(ValueError, match=f"^{name}"):
             ransac_trace(line, **kw)
+
+
+def test_ties_keep_the_first_best_hypothesis_in_draw_order():
+    """Two exact planes, Z = 1 and Z = 2, 12 points each: hypotheses on either tie at 12 inliers, and
+    the fast fit keeps the first one drawn (as the trace does, whose best_iteration is the first
+    with 12), across its batches of 16 and 32, so it returns the trace's first best, refitted."""
+    g = np.c_[np.repeat(np.arange(3.0), 4), np.tile(np.arange(4.0), 3)]
+    pts = np.r_[np.c_[g, np.ones(12)], np.c_[g + 0.5, np.full(12, 2.0)]]
+    for seed in range(6):
+        plane, _, info = fit_plane_ransac(pts, threshold_m=0.01, seed=seed, return_info=True)
+        trace = ransac_trace(pts, threshold_m=0.01, iterations=info["iterations"], seed=seed)
+        assert trace[-1].best_inliers == 12 and info["iterations"] > 16
+        np.testing.assert_allclose(plane, refit_plane(pts, trace[-1].best_plane, 0.01)[0], atol=1e-12)
+
+
+def test_ransac_iterations_refuses_what_is_not_a_ratio_probability_or_size():
+    """NaN or negative outlier ratios, probability 1 (which would need infinitely many samples), a
+    non-integer or boolean sample size: ValueError whose message starts with the argument's name.
+    A scalar ratio gives a float, an array an array."""
+    for bad in (np.nan, -0.1, [0.5, -0.1]):
+        with pytest.raises(ValueError, match="^outlier_ratio: "):
+            ransac_iterations(bad)
+    for bad in (1.0, 1.5):
+        with pytest.raises(ValueError, match="^probability: "):
+            ransac_iterations(0.5, bad)
+    for bad in (2.5, True):
+        with pytest.raises(ValueError, match="^sample_size: "):
+            ransac_iterations(0.5, 0.9, sample_size=bad)
+    assert isinstance(ransac_iterations(0.5, 0.99), float) and np.ndim(ransac_iterations(0.5)) == 0
+    assert ransac_iterations([0.5], 0.99).shape == (1,)
+
+
+@pytest.mark.requires_open3d
+def test_open3d_info_says_what_it_does_not_know():
+    """Open3D does not report its hypothesis count, so info holds iterations None and needed None,
+    with the inlier ratio and the backend."""
+    rng = np.random.default_rng(12)
+    pts, _ = _cloud([0.0, 0.0, -1.0], 0.6, 2000, 0, 0.001, rng)
+    _, inl, info = fit_plane_ransac(pts, backend="open3d", return_info=True)
+    assert info == dict(iterations=None, needed=None, inlier_ratio=float(inl.mean()), backend="open3d")
+    assert info["inlier_ratio"] > 0.99
