@@ -21,6 +21,7 @@ from course_lib.metrics import (
     iou,
     polygon_iou,
 )
+from course_lib.metrics import _clip, _shoelace  # the plain reference's pieces, for the winding test
 
 FEW = settings(max_examples=60, deadline=None)
 SOME = settings(max_examples=150, deadline=None)
@@ -306,6 +307,23 @@ def test_iou_single_grasp_vectors():
     np.testing.assert_allclose(iou([0, 0, 10, 4, 0], [5, 0, 10, 4, 0]), [[1 / 3]], atol=1e-12)
 
 
+def test_plain_clipping_works_for_either_winding():
+    """_clip keeps the part of the subject inside the clip polygon whatever the clip's winding.
+
+    Square [0, 2]^2 clipped by square [1, 3]^2 leaves [1, 2]^2, area 1, with the clip's
+    corners counter-clockwise (shoelace +4) or clockwise (shoelace -4).  to_corners always
+    gives one winding, so polygon_iou alone never meets the other.
+    """
+    subject = [(0.0, 0.0), (2.0, 0.0), (2.0, 2.0), (0.0, 2.0)]
+    ccw = [(1.0, 1.0), (3.0, 1.0), (3.0, 3.0), (1.0, 3.0)]
+    cw = ccw[::-1]
+    assert (_shoelace(ccw), _shoelace(cw)) == (4.0, -4.0)
+    for clip in (ccw, cw):
+        out = _clip(subject, clip)
+        assert abs(_shoelace(out)) == pytest.approx(1.0, abs=1e-12)
+        assert sorted(set(out)) == [(1.0, 1.0), (1.0, 2.0), (2.0, 1.0), (2.0, 2.0)]
+
+
 @pytest.mark.parametrize(
     "a, b, word",
     [
@@ -409,8 +427,46 @@ def test_grasp_correct_any_ground_truth():
 
 
 def test_grasp_correct_empty():
-    assert grasp_correct(np.zeros((0, 6)), GT).shape == (0,)
-    np.testing.assert_array_equal(grasp_correct(GT, np.zeros((0, 5))), [False])
+    """No predictions or no ground truth: a bool array of len(pred), all False (not 0.0 floats)."""
+    none = grasp_correct(np.zeros((0, 6)), GT)
+    assert none.shape == (0,) and none.dtype == bool
+    no_gt = grasp_correct(GT, np.zeros((0, 5)))
+    assert no_gt.dtype == bool and no_gt.tolist() == [False]
+
+
+def test_grasp_correct_iou_exactly_at_threshold_is_wrong():
+    """The overlap test is strict (>), checked where the overlap is exactly the threshold.
+
+    gt 10 x 4 at theta 0 spans x in [-5, 5]; the same box centred at dx spans
+    [dx - 5, dx + 5] and meets it in a (10 - dx) x 4 strip.
+    jaccard: dx = 6 gives 16 / (40 + 40 - 16) = 16 / 64 = 0.25 exactly -> wrong at the
+    default 0.25; dx = 5.9 gives 16.4 / 63.6 = 0.258 -> correct.
+    gt_overlap: dx = 7 gives 12 / 40 = 0.30 exactly -> wrong at its default 0.30;
+    dx = 6.9 gives 12.4 / 40 = 0.31 -> correct.
+    """
+    gt = np.array([[0.0, 0.0, 10.0, 4.0, 0.0]])
+    assert iou([[6.0, 0, 10, 4, 0]], gt)[0, 0] == 0.25  # exact in floating point: the edges are integers
+    np.testing.assert_array_equal(grasp_correct([[6.0, 0, 10, 4, 0], [5.9, 0, 10, 4, 0]], gt), [False, True])
+    np.testing.assert_array_equal(grasp_correct([[6.0, 0, 10, 4, 0]], gt, iou_thr=0.25), [False])
+    assert intersection_area([[7.0, 0, 10, 4, 0]], gt)[0, 0] / 40 == 0.30
+    np.testing.assert_array_equal(grasp_correct([[7.0, 0, 10, 4, 0], [6.9, 0, 10, 4, 0]], gt, criterion="gt_overlap"), [False, True])
+    preds, samples = [np.array([[6.0, 0, 10, 4, 0, 0.9]]), np.array([[7.0, 0, 10, 4, 0, 0.9]])], [gt, gt]
+    np.testing.assert_array_equal(evaluate(preds, samples)["per_image"], [False, False])
+    np.testing.assert_array_equal(evaluate(preds, samples, criterion="gt_overlap")["per_image"], [True, False])
+
+
+def test_grasp_correct_angle_exactly_30_deg_is_wrong_by_default():
+    """The same box turned by exactly 30 deg (gt theta 0, pred theta deg2rad(30): angle_diff gives
+    deg2rad(30) bit for bit) is wrong at the default angle_thr_deg=30, since the test is strict (<);
+    29.5 deg is correct, and 30 deg is correct with angle_thr_deg=30.5.  IoU is high (~0.5 for a
+    10 x 4 box turned 30 deg about its centre), so only the angle decides."""
+    gt = np.array([[0.0, 0.0, 10.0, 4.0, 0.0]])
+    pred = np.array([[0.0, 0.0, 10.0, 4.0, np.deg2rad(30.0)], [0.0, 0.0, 10.0, 4.0, np.deg2rad(29.5)]])
+    assert angle_diff(pred[:1], gt)[0, 0] == np.deg2rad(30.0)
+    assert iou(pred, gt).min() > 0.4
+    np.testing.assert_array_equal(grasp_correct(pred, gt), [False, True])
+    np.testing.assert_array_equal(grasp_correct(pred, gt, angle_thr_deg=30.5), [True, True])
+    np.testing.assert_array_equal(evaluate([pred[:1]], [gt])["per_image"], [False])
 
 
 def test_grasp_correct_bad_arguments():
@@ -593,3 +649,27 @@ def test_format_curve_shows_grid():
     assert "top-5" in lines[0] and "gt_overlap" in lines[0] and "3 images" in lines[0]
     assert lines[1].split() == ["<", "10", "deg", "<", "15", "deg", "<", "20", "deg", "<", "25", "deg", "<", "30", "deg"]
     assert lines[2].split()[-6:] == ["0.20"] + ["66.7"] * 5
+
+
+def test_format_curve_golden_table():
+    """The whole table, character for character, for both criteria and for a bare result.
+
+    _scene at top-5: images 0 and 1 correct in every cell (2 / 3 = 66.7 %), image 2 has no
+    predictions.  Each row label is left-aligned in 10 characters, each cell right-aligned in
+    10; a result holding only 'curve' reads as top-1 over '?' images by 'jaccard'.
+    """
+    preds, samples = _scene()
+    header = " " * 10 + "  < 10 deg  < 15 deg  < 20 deg  < 25 deg  < 30 deg"
+    row = "      66.7" * 5
+    jac = format_curve(evaluate(preds, samples, top_k=5))
+    assert jac == "\n".join(["top-5 accuracy (%) over 3 images, criterion 'jaccard'", header]
+                            + [f"IoU > {t}" + row for t in ("0.20", "0.25", "0.30", "0.35")])
+    ov = format_curve(evaluate(preds, samples, top_k=2, criterion="gt_overlap"))
+    assert ov.splitlines()[0] == "top-2 accuracy (%) over 3 images, criterion 'gt_overlap'"
+    assert ov.splitlines()[1] == header
+    assert ov.splitlines()[2:] == [f"ov. > {t}" + "      33.3" * 5 for t in ("0.20", "0.25", "0.30", "0.35")]
+    bare = {"curve": {"iou_thresholds": CURVE_IOU_THRESHOLDS, "angle_thresholds_deg": CURVE_ANGLE_THRESHOLDS_DEG,
+                      "accuracy": np.eye(4, 5)}}
+    lines = format_curve(bare).splitlines()
+    assert lines[0] == "top-1 accuracy (%) over ? images, criterion 'jaccard'"
+    assert lines[2] == "IoU > 0.20     100.0       0.0       0.0       0.0       0.0"
