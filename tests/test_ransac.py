@@ -778,3 +778,24 @@ def test_open3d_info_says_what_it_does_not_know():
     _, inl, info = fit_plane_ransac(pts, backend="open3d", return_info=True)
     assert info == dict(iterations=None, needed=None, inlier_ratio=float(inl.mean()), backend="open3d")
     assert info["inlier_ratio"] > 0.99
+
+
+def test_degeneracy_is_judged_per_sample_in_a_batch():
+    """Three points (0,0,1), (1,0,1), (2,3e-6,1): |e1 x e2| = 3e-6 > 1e-6 |e1| |e2| (at most 2e-6 for
+    any order), so each sample of the three distinct points is a plane, judged on its own edges
+    (not on the norms of the whole batch's edges, which would call every sample degenerate).  The
+    fit is the plane through them, within 1e-5 of Z = 1."""
+    plane, inl = fit_plane_ransac([[0, 0, 1.0], [1, 0, 1.0], [2, 3e-6, 1.0]])
+    np.testing.assert_allclose(plane, Z1, atol=1e-5)
+    assert inl.all()
+
+
+def test_open3d_seed_and_plane_from_points_messages():
+    """backend='open3d' takes a non-negative integer seed: True and 1.5 are refused by name before
+    Open3D is imported.  plane_from_points' message gives the shape it got."""
+    pts = np.random.default_rng(0).normal(size=(50, 3))
+    for bad in (True, 1.5, -1):
+        with pytest.raises(ValueError, match="^seed: "):
+            fit_plane_ransac(pts, backend="open3d", seed=bad)
+    with pytest.raises(ValueError, match=r"^p: .*got shape \(2, 3\)"):
+        plane_from_points([[0, 0, 1.0], [1, 0, 1.0]])
