@@ -673,3 +673,55 @@ def test_format_curve_golden_table():
     lines = format_curve(bare).splitlines()
     assert lines[0] == "top-1 accuracy (%) over ? images, criterion 'jaccard'"
     assert lines[2] == "IoU > 0.20     100.0       0.0       0.0       0.0       0.0"
+
+
+def test_evaluate_boundaries_defaults_and_names_from_the_mutation_run():
+    """Cases the mutation run showed untested.
+
+    * the curve is strict too: a box at IoU exactly 0.25 (dx = 6, 16 / 64) fails the 0.25, 0.30
+      and 0.35 rows and passes the 0.20 row (IoU 0.25 > 0.20, angle 0 < every column);
+      a box turned exactly 30 deg fails every cell (no column is above 30 deg);
+    * the defaults: top_k 1, angle_thr_deg 30.0 reported back; per_image is bool;
+    * tied scores are sorted (non-increasing), so they are accepted;
+    * gt_overlap with a ground truth under 1 px^2 (0.5 x 1, area 0.5) inside the prediction: 1.0;
+    * iou_thr below 0 is refused; errors start with the argument's name.
+    """
+    gt = np.array([[0.0, 0.0, 10.0, 4.0, 0.0]])
+    at_025 = evaluate([np.array([[6.0, 0, 10, 4, 0, 0.9]])], [gt])["curve"]["accuracy"]
+    np.testing.assert_array_equal(at_025, [[1.0] * 5, [0.0] * 5, [0.0] * 5, [0.0] * 5])
+    turned = evaluate([np.array([[0.0, 0, 10, 4, np.deg2rad(30.0), 0.9]])], [gt])
+    np.testing.assert_array_equal(turned["curve"]["accuracy"], np.zeros((4, 5)))
+    preds, samples = _scene()
+    r = evaluate(preds, samples)
+    assert r["top_k"] == 1 and r["angle_thr_deg"] == 30.0 and r["per_image"].dtype == bool
+    assert evaluate(preds, samples, angle_thr_deg=12)["angle_thr_deg"] == 12.0
+    tied = np.array([[51.0, 50.0, 40.0, 20.0, 0.05, 0.5], [50.0, 50.0, 40.0, 20.0, 0.0, 0.5]])
+    assert evaluate([tied], samples[:1])["per_image"].tolist() == [True]
+    tiny_gt = np.array([[0.0, 0.0, 0.5, 1.0, 0.0]])
+    assert grasp_correct([[0.0, 0.0, 10.0, 4.0, 0.0]], tiny_gt, criterion="gt_overlap").tolist() == [True]
+    with pytest.raises(ValueError, match="^iou_thr: "):
+        grasp_correct(GT, GT, iou_thr=-0.1)
+    with pytest.raises(ValueError, match="^criterion"):
+        evaluate(preds, samples, criterion="iou")
+    with pytest.raises(ValueError, match="^top_k"):
+        evaluate(preds, samples, top_k=0)
+    with pytest.raises(ValueError, match="^predictions and samples: both empty"):
+        evaluate([], [])
+    with pytest.raises(ValueError, match="^samples: expected a list with one entry per image, got NoneType"):
+        evaluate(preds, None)
+    with pytest.raises(ValueError, match="^predictions: expected a list with one entry per image, got dict"):
+        evaluate({"a": 1}, samples)
+    with pytest.raises(ValueError, match="^predictions: expected a list with one entry per image, got int"):
+        evaluate(3, samples)
+    for word, args in (("a", (np.zeros((1, 3)), GT)), ("b", (GT, np.zeros((1, 3))))):
+        with pytest.raises(ValueError, match=f"^{word}:"):
+            angle_diff(*args)
+    with pytest.raises(ValueError, match="^g:"):
+        polygon_iou([0, 0, -1, 1, 0], [0, 0, 1, 1, 0])
+
+
+def test_polygon_iou_unit_boxes():
+    """Boxes of area exactly 1 (1 x 1, and 2 x 0.5): IoU 1 with themselves, 1/3 shifted by half a side."""
+    assert polygon_iou([0, 0, 1, 1, 0], [0, 0, 1, 1, 0]) == pytest.approx(1.0, abs=1e-12)
+    assert polygon_iou([0, 0, 2, 2, 0], [0, 0, 2, 0.5, 0]) == pytest.approx(0.25, abs=1e-12)
+    assert polygon_iou([0, 0, 2, 0.5, 0], [1, 0, 2, 0.5, 0]) == pytest.approx(1 / 3, abs=1e-12)
