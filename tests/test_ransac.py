@@ -799,3 +799,34 @@ def test_open3d_seed_and_plane_from_points_messages():
             fit_plane_ransac(pts, backend="open3d", seed=bad)
     with pytest.raises(ValueError, match=r"^p: .*got shape \(2, 3\)"):
         plane_from_points([[0, 0, 1.0], [1, 0, 1.0]])
+
+
+# ----------------------------------------------------------------------------- mutants these tests leave alive
+# mutmut 3.10 on segmentation/ransac.py (issue 9, 4b): why the survivors below are equivalent or out of reach.
+# - dtype spelled out or not: astype(None) / dtype=None / no dtype where the input is already float64 or numpy
+#   converts the same way (_check_points 22, _point_array 20, plane_from_points 3 5, plane_angle_deg 4 6 12 14,
+#   ransac_iterations 5 7, _open3d_ransac 33 35); float64 instead of float32 scoring or float counts change no
+#   count on these clouds (_count_inliers 2 5 9 11, _numpy_ransac 9 18); full_matrices=None is falsy like False
+#   (_refit 13, least_squares_plane 25); replace=None is falsy like False (_numpy_ransac 12).
+# - numpy reads any negative reshape size as "infer" (-2 == -1): _check_points 28, _valid_points 12,
+#   least_squares_plane 8, plane_angle_deg 8 16.
+# - rng.integers(n, size) draws what rng.integers(0, n, size) draws: _hypotheses 5, ransac_trace 49.
+# - values nobody reads: the 4th return of _numpy_ransac (95), the trace's leading shape (_valid_points 3 4 5),
+#   a fifth NaN column in the hypotheses (_hypotheses 48), isfinite of column 1 instead of 0 (a degenerate row is
+#   NaN throughout; _numpy_ransac 55), float("INF") == float("inf") (ransac_trace 37).
+# - starting counts: every non-degenerate hypothesis has its own 3 points as inliers, so best_count starting at
+#   -2 or 1 instead of -1 or 0 changes nothing (_numpy_ransac 21, ransac_trace 33).
+# - ransac_iterations' edge branches give the same numbers another way: with no outliers the formula's
+#   log1p(-p) / -inf = -0 is lifted to 1 by the maximum (43 49 50 61); with all outliers log1p(-p) / -0.0 is
+#   +inf anyway (63 69); np.maximum already returns a numpy scalar for a scalar input (80 81).
+# - chunk sizes and batch growth only regroup the same hypotheses and points (_count_inliers 17 23,
+#   _numpy_ransac 87, fit_plane_ransac 7: batch 257 by default); the rule's cut (tested) hides the difference.
+# - _orient 5 (d <= 0 instead of d < 0) differs only for a plane through the camera, where "toward the camera"
+#   names no side; plane_from_points 44 takes d from the second point instead of the first (the same plane up
+#   to rounding: all three lie on it).
+# - Open3D internals not observable from outside: its thread count (15, caught only by the threading test under
+#   load), its default probability and ransac_n (24 26), the reshape/normalisation of a plane it already returns
+#   as a unit (4,) float64 (31 53), the "no plane" guard segment_plane never reaches on a valid cloud (40-43,
+#   48-51), and <= at the threshold (58: its refitted plane is not exact enough to put a point at 0.25 m).
+# - open: _hypotheses 34 36 (the norm of e1 over the whole batch, not per sample) raise the collinearity
+#   tolerance; test_degeneracy_is_judged_per_sample_in_a_batch kills the e2 versions (39 41) but not these.
