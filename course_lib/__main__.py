@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 DESCRIPTION = "GraspLab's command line: build data, train and score grasp detectors, check the set-up."
@@ -55,26 +56,23 @@ def _int_in(low: int, high: int | None = None, what: str = "an integer"):
     return parse
 
 
-def _fraction(text: str) -> float:
-    """An argparse type: a number strictly between 0 and 1."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number between 0 and 1, got {text!r}") from None
-    if not 0.0 < value < 1.0:
-        raise argparse.ArgumentTypeError(f"expected a number strictly between 0 and 1, got {text}")
-    return value
+def _number_in(what: str, inside) -> Callable[[str], float]:
+    """An argparse type: a float for which ``inside(value)`` holds; errors say ``what`` it must be."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+        if not inside(value):
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text}")
+        return value
+    return parse
 
 
-def _smoothing(text: str) -> float:
-    """An argparse type: a label-smoothing share in [0, 1)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number in [0, 1), got {text!r}") from None
-    if not 0.0 <= value < 1.0:
-        raise argparse.ArgumentTypeError(f"expected a number in [0, 1), got {text}")
-    return value
+#: a share strictly between 0 and 1 (split ratios)
+_fraction = _number_in("a number strictly between 0 and 1", lambda v: 0.0 < v < 1.0)
+#: a label-smoothing share in [0, 1)
+_smoothing = _number_in("a number in [0, 1)", lambda v: 0.0 <= v < 1.0)
 
 
 def _int_list(text: str) -> tuple[int, ...]:
