@@ -81,8 +81,9 @@ def grasps_3d(objects, rng, max_opening_m, jaw_m, margin_m) -> tuple[Grasps3D, G
     a little angle jitter) the chord of the footprint through the point is
     measured; the grasp is centred on it and opens ``margin_m`` beyond each
     side.  It is dropped if a finger would land on any object; otherwise it
-    is positive if the chord is at most ``max_opening_m`` and a 'too_wide'
-    negative if not.  Then each object gets up to two 'wrong_angle'
+    is positive if its opening, the chord plus ``2 margin_m``, is at most
+    ``max_opening_m`` (so no positive opens wider than the gripper can),
+    and a 'too_wide' negative if not.  Then each object gets up to two 'wrong_angle'
     negatives (a positive turned by 45-90 deg, kept only where the part no
     longer fits the opening), an 'off_object' one on the table beside it,
     and a 'too_wide' one if it has none yet.  All random draws are made
@@ -156,7 +157,10 @@ def _label_object(ob, dr, cand, collides, max_opening_m, margin_m) -> tuple[Gras
     h = ob.spec.height_m
     cx, cy, angle, width, ok = cand
     ok = ok & ~collides
-    fits, wide = ok & (width <= max_opening_m), ok & (width > max_opening_m)
+    # the gripper opens to the chord plus the margin on each side; that whole opening must fit (issue 10:
+    # testing the chord alone let 7 % of positives open up to 9 cm on an 8 cm gripper)
+    fits = ok & (width + 2 * margin_m <= max_opening_m)
+    wide = ok & ~fits
     pos, neg = [], []
     for sel, kind, bucket in ((fits, "positive", pos), (wide, "too_wide", neg)):
         n = int(sel.sum())
