@@ -198,7 +198,7 @@ def test_masks_are_closer_than_the_table():
 def test_depth_noise_missing_readings_and_quantisation():
     fracs = []
     for seed in range(8):
-        s = sy.render_scene(seed)
+        s = sy.render_scene(seed, framing="table")  # the bounds below hold for tables 0.4-0.8 m away
         d, dt = s["depth"], s["depth_true"]
         assert np.all(dt > 0)
         missing = d == 0

@@ -14,11 +14,34 @@ import numpy as np
 from course_lib.checks import MAX_SENSOR_SIDE, check_choice, check_float, check_seed
 from course_lib.datasets.synthetic.shapes import FAMILIES
 
-__all__ = ["SHAPES", "SCENE_DEFAULTS", "check_seed", "check_range", "check_number", "check_light", "check_frame_count",
+__all__ = ["SHAPES", "SCENE_DEFAULTS", "FRAMINGS", "PRESETS", "MAX_TILT_DEG", "check_framing", "check_seed", "check_range", "check_number", "check_light", "check_frame_count",
            "resolve_shape",
            "check_families", "check_n_objects", "scene_args"]
 
 SHAPES = {"davis": (260, 346), "cornell": (480, 640)}
+MAX_TILT_DEG = 50.0  # the largest camera tilt from straight down render_scene accepts
+
+# How the camera frames the table (render_scene's ``framing``).  Each entry gives the ranges drawn from the
+# seed when the caller does not fix them:
+# * 'table': today's view: 0.4-0.8 m above the table, nearly straight down, 1-5 objects spread over the view;
+# * 'oblique': the same heights, tilted 15-45 deg about a random axis, 1-5 objects;
+# * 'close': 1-2 objects filling ``coverage`` of the image: the camera height is solved from the objects'
+#   footprint area (``scene.make_scene``), tilt 0-30 deg;
+# * 'far': Cornell's oblique far view: the camera ``distance_m`` from the table along its optical axis,
+#   tilted 30-45 deg so that the image top is the far side (axis 180 +- 15 deg), 1-2 objects near the middle
+#   of the view; with Cornell's field of view the range runs ~0.8 m at the bottom to ~1.45 m at the top.
+FRAMINGS = {
+    "table": dict(camera_height_m=(0.4, 0.8), tilt_deg=(0.0, 4.0), n_objects=(1, 5)),
+    "oblique": dict(camera_height_m=(0.4, 0.8), tilt_deg=(15.0, 45.0), n_objects=(1, 5)),
+    "close": dict(coverage=(0.10, 0.40), tilt_deg=(0.0, 30.0), n_objects=(1, 2)),
+    "far": dict(distance_m=(0.95, 1.1), tilt_deg=(30.0, 45.0), n_objects=(1, 2), axis_deg=(165.0, 195.0)),
+}
+# render_scene's presets: the image size, the mix of framings drawn per seed (probabilities) and the table.
+# None is the default build mix: mostly near top-down (teachable), some oblique and some close views.
+PRESETS = {
+    None: dict(size=None, mix={"table": 0.6, "oblique": 0.25, "close": 0.15}, table_pattern=None),
+    "cornell": dict(size="cornell", mix={"far": 0.5, "close": 0.5}, table_pattern="plain"),
+}
 MAX_SIDE_PX = MAX_SENSOR_SIDE  # the largest image side render_scene makes (the largest sensor side)
 MAX_RENDERED_FRAMES = 20_000  # the most frames one motion call renders: 20 s at 1 kHz (render_sequence keeps them all)
 
@@ -102,13 +125,41 @@ def check_n_objects(n_objects) -> tuple[int, int]:
     return int(pair[0]), int(pair[1])
 
 
-SCENE_DEFAULTS = dict(families=None, n_objects=(1, 5), camera_height_m=(0.4, 0.8), tilt_deg=(0.0, 4.0),
-                      touching=None, max_opening_m=0.08, jaw_m=0.018, margin_m=0.005)
+# the scene options of render_sequence / render_event_sample (render_scene's defaults)
+SCENE_DEFAULTS = dict(families=None, n_objects=None, camera_height_m=None, tilt_deg=None, touching=None,
+                      max_opening_m=0.08, jaw_m=0.018, margin_m=0.005, framing=None, preset=None,
+                      table_pattern=None)
 
 
-def scene_args(size, shape, light, shadows, families, n_objects, camera_height_m, tilt_deg, touching,
-               max_opening_m, jaw_m, margin_m) -> tuple[tuple[int, int], dict]:
-    """render_scene's arguments checked: ((H, W), the keywords of ``scene.make_scene``)."""
+def check_framing(framing, preset) -> dict:
+    """The framing mix ``{name: probability}`` of render_scene's ``framing`` and ``preset``.
+
+    framing: None (the preset's mix) or one of FRAMINGS; preset: None or 'cornell'.
+    """
+    if preset not in PRESETS:
+        raise ValueError(f"preset: expected None or one of {[k for k in PRESETS if k]}, got {preset!r}")
+    if framing is None:
+        return dict(PRESETS[preset]["mix"])
+    return {check_choice(framing, "framing", tuple(FRAMINGS)): 1.0}
+
+
+def scene_args(size, shape, light, shadows, families=None, n_objects=None, camera_height_m=None, tilt_deg=None,
+               touching=None, max_opening_m=0.08, jaw_m=0.018, margin_m=0.005, framing=None, preset=None,
+               table_pattern=None) -> tuple[tuple[int, int], dict]:
+    """render_scene's arguments checked: ((H, W), the keywords of ``scene.make_scene``).
+
+    n_objects, camera_height_m and tilt_deg: None takes the framing's range.
+    A preset's size replaces the default size 'davis' (an explicit ``shape`` wins).
+    """
+    from course_lib.datasets.synthetic.render import TABLE_PATTERNS
+
+    mix = check_framing(framing, preset)
+    if PRESETS[preset]["size"] is not None and shape is None and isinstance(size, str) and size == "davis":
+        size = PRESETS[preset]["size"]
+    if table_pattern is None:
+        table_pattern = PRESETS[preset]["table_pattern"]
+    else:
+        table_pattern = check_choice(table_pattern, "table_pattern", TABLE_PATTERNS)
     check_light(light, ("light", "dark", "random"))
     if shadows not in (True, False, "random"):
         raise ValueError(f"shadows: expected True, False or 'random', got {shadows!r}")
@@ -116,9 +167,11 @@ def scene_args(size, shape, light, shadows, families, n_objects, camera_height_m
         raise ValueError(f"touching: expected None (drawn), True or False, got {touching!r}")
     kw = dict(
         families=check_families(families),
-        n_objects=check_n_objects(n_objects),
-        camera_height_m=check_range(camera_height_m, "camera_height_m", 0.2, 2.0),
-        tilt_deg=check_range(tilt_deg, "tilt_deg", 0.0, 20.0),
+        n_objects=None if n_objects is None else check_n_objects(n_objects),
+        camera_height_m=None if camera_height_m is None else check_range(camera_height_m, "camera_height_m", 0.2, 2.0),
+        tilt_deg=None if tilt_deg is None else check_range(tilt_deg, "tilt_deg", 0.0, MAX_TILT_DEG),
+        framing_mix=mix,
+        table_pattern=table_pattern,
         touching=touching,
         light=light,
         shadows=shadows,

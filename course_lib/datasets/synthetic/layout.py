@@ -30,10 +30,16 @@ def visible_region(rays: render.Rays, C, z: float, inset_px: int):
     return shapely.Polygon(np.asarray(C[:2]) + (1.0 - z / rays.height) * corners)
 
 
-def place(specs, rays, C, touching: bool, rng) -> list[tuple[int, tuple[float, float, float], object]]:
+def place(specs, rays, C, touching: bool, rng, centred: bool = False) -> list[tuple[int, tuple[float, float, float],
+                                                                                 object]]:
     """Poses on the table for the objects (largest first), by rejection sampling.
 
-    Objects lie wholly inside the view.  Apart (``touching`` False) they keep
+    Objects lie wholly inside the view: their footprint is inside the
+    visible region both at the table (z = 0) and at their height (under an
+    oblique view the two differ, and neither contains the other).  Positions
+    are drawn over the bounds of the region at their height, or with
+    ``centred`` over the middle of the image (the central 40 % of each side,
+    Cornell-like framing).  Apart (``touching`` False) they keep
     6 mm from each other; touching, each new object is pushed against one
     already placed until the footprints meet or overlap by up to 4 mm (at
     most 10 % of the smaller footprint).  Objects that do not fit are left out.
@@ -47,7 +53,10 @@ def place(specs, rays, C, touching: bool, rng) -> list[tuple[int, tuple[float, f
     for k in order:
         spec, geom0 = specs[k], local[k]
         region = visible_region(rays, C, spec.height_m, inset_px=6)
+        floor = visible_region(rays, C, 0.0, inset_px=6)
         x0, y0, x1, y1 = region.bounds
+        if centred:
+            x0, y0, x1, y1 = _middle(rays, C, spec.height_m).bounds
         for attempt in range(40):
             x, y, yaw = rng.uniform(x0, x1), rng.uniform(y0, y1), rng.uniform(0, 2 * np.pi)
             c, s = np.cos(yaw), np.sin(yaw)
@@ -60,7 +69,7 @@ def place(specs, rays, C, touching: bool, rng) -> list[tuple[int, tuple[float, f
                     push = (gap + rng.uniform(0.0, 0.004)) / gap
                     dx, dy = (q.x - p.x) * push, (q.y - p.y) * push
                     geom, x, y = affinity.translate(geom, dx, dy), x + dx, y + dy
-            if not region.contains(geom):
+            if not (region.contains(geom) and floor.contains(geom)):
                 continue
             if touching:
                 ok = all(geom.intersection(g).area <= 0.1 * min(geom.area, g.area) for _, _, g in placed)
@@ -72,6 +81,16 @@ def place(specs, rays, C, touching: bool, rng) -> list[tuple[int, tuple[float, f
     if not placed:  # nothing fitted: the largest object, in the middle of the view
         placed.append((int(order[0]), (float(C[0]), float(C[1]), 0.0), affinity.translate(local[order[0]], C[0], C[1])))
     return placed
+
+
+def _middle(rays: render.Rays, C, z: float):
+    """The plane at height z seen in the central 40 % of each image side (a shapely polygon)."""
+    import shapely
+
+    h, w = rays.z_table.shape
+    r0, r1, c0, c1 = int(0.3 * h), int(0.7 * h), int(0.3 * w), int(0.7 * w)
+    corners = rays.off[[r0, r0, r1, r1], [c0, c1, c1, c0]]
+    return shapely.Polygon(np.asarray(C[:2]) + (1.0 - z / rays.height) * corners)
 
 
 LAYOUT_SIZED = ("box", "book", "pen")  # the families whose footprint a layout entry may size
@@ -147,7 +166,8 @@ def layout_place(specs, layout, rays, C) -> list[tuple[int, tuple[float, float, 
         x, y, yaw = entry["pose"]
         c, s = np.cos(yaw), np.sin(yaw)
         geom = affinity.affine_transform(shapes.footprint_polygon(spec.prims), [c, -s, s, c, x, y])
-        if not visible_region(rays, C, spec.height_m, inset_px=0).contains(geom):
+        if not (visible_region(rays, C, spec.height_m, inset_px=0).contains(geom)
+                and visible_region(rays, C, 0.0, inset_px=0).contains(geom)):
             raise ValueError(f"layout[{i}]['pose']: the {spec.family} at {entry['pose']} is not wholly in view")
         placed.append((i, (float(x), float(y), float(yaw)), geom))
     return placed

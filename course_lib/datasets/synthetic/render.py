@@ -271,15 +271,17 @@ def _grid(x0, y0, x1, y1, texel):
     return xs, ys
 
 
-def table_texture(bounds, texel: float, rng: np.random.Generator) -> tuple[Texture, str]:
+def table_texture(bounds, texel: float, rng: np.random.Generator, pattern: str | None = None) -> tuple[Texture, str]:
     """A procedural table top covering ``bounds`` (xmin, ymin, xmax, ymax) metres.
 
-    Returns the texture and the pattern's name (one of ``TABLE_PATTERNS``).
+    pattern: None (drawn) or one of ``TABLE_PATTERNS`` (drawn all the same, so
+    the other draws do not move).  Returns the texture and the pattern's name.
     """
     x0, y0, x1, y1 = bounds
     xs, ys = _grid(x0, y0, x1, y1, texel)
     shape = (len(ys), len(xs))
-    pattern = str(rng.choice(TABLE_PATTERNS, p=[0.3, 0.25, 0.2, 0.25]))
+    drawn = str(rng.choice(TABLE_PATTERNS, p=[0.3, 0.25, 0.2, 0.25]))
+    pattern = drawn if pattern is None else pattern
     fine = smooth_noise(shape, (max(shape[0] // 6, 2), max(shape[1] // 6, 2)), rng)
     coarse = smooth_noise(shape, (5, 6), rng)
     if pattern == "wood":

@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 
 from course_lib.datasets.synthetic import render, sensor, shapes
-from course_lib.datasets.synthetic.arguments import SHAPES, check_seed, scene_args
+from course_lib.datasets.synthetic.arguments import FRAMINGS, SHAPES, check_seed, scene_args
 from course_lib.datasets.synthetic.labels import Grasps3D, grasps_3d, project_grasps
 from course_lib.datasets.synthetic.layout import check_layout, layout_place, layout_spec, place, visible_region
 from course_lib.datasets.synthetic.seeds import CONDITIONS, GRASPS, LAYOUT, SENSOR, TEXTURE, stream
@@ -63,19 +63,54 @@ class Scene:
     negatives: Grasps3D
     jaw_m: float
     options: dict
+    framing: str = "table"
+
+
+def _framing(seed, mix: dict, camera_height_m, tilt_deg, n_objects) -> tuple[str, dict]:
+    """The framing drawn for ``seed`` from ``mix`` and its ranges, the caller's fixed ranges replacing the framing's.
+
+    Drawn from its own stream (``stream(seed, LAYOUT, 1)``), so the layout stream is the one of before there
+    were framings: with framing='table' a scene is drawn exactly as it was.
+    """
+    draw = stream(seed, LAYOUT, 1)
+    names = list(mix)
+    u_mix, u_cov, u_dist, u_axis = draw.random(4)
+    p = np.cumsum([mix[k] for k in names])
+    name = names[min(int(np.searchsorted(p / p[-1], u_mix, side="right")), len(names) - 1)]
+    spec = dict(FRAMINGS[name])
+    out = dict(n_objects=n_objects or spec["n_objects"], tilt_deg=tilt_deg or spec["tilt_deg"],
+               camera_height_m=camera_height_m or spec.get("camera_height_m"))
+    if "coverage" in spec and camera_height_m is None:
+        lo, hi = spec["coverage"]
+        out["coverage"] = lo + (hi - lo) * u_cov
+    if "distance_m" in spec and camera_height_m is None:
+        lo, hi = spec["distance_m"]
+        out["distance_m"] = lo + (hi - lo) * u_dist
+    if "axis_deg" in spec:
+        lo, hi = spec["axis_deg"]
+        out["axis_deg"] = lo + (hi - lo) * u_axis
+        out["centred"] = True
+    return name, out
 
 
 def make_scene(seed, shape, *, families, n_objects, camera_height_m, tilt_deg, touching, light, shadows,
-               max_opening_m, jaw_m, margin_m, travel_m=0.0, layout=None) -> Scene:
+               max_opening_m, jaw_m, margin_m, travel_m=0.0, layout=None, framing_mix=None,
+               table_pattern=None) -> Scene:
     """Everything about one scene that does not depend on where the camera is (see render_scene).
 
     travel_m: how far a sequence's camera will move, so that the table
     texture covers it.  layout: None, or render_scene's ``layout`` as
     checked by ``layout.check_layout`` (the objects and their poses are given).
+    framing_mix: {framing name: probability} (``arguments.check_framing``;
+    default 'table'); n_objects, camera_height_m, tilt_deg: None for the
+    framing's ranges.  table_pattern: None (drawn) or one of ``render.TABLE_PATTERNS``.
     """
+    framing, fr = _framing(seed, framing_mix or {"table": 1.0}, camera_height_m, tilt_deg, n_objects)
+    n_objects = fr["n_objects"]
     rng = stream(seed, LAYOUT)
-    height = rng.uniform(*camera_height_m)
-    tilt, axis = rng.uniform(*tilt_deg), rng.uniform(0.0, 360.0)
+    height = rng.uniform(*(fr["camera_height_m"] or (0.4, 0.8)))
+    tilt, axis = rng.uniform(*fr["tilt_deg"]), rng.uniform(0.0, 360.0)
+    axis = fr.get("axis_deg", axis)
     elevation, azimuth = np.radians(rng.uniform(50, 80)), rng.uniform(0, 2 * np.pi)
     ambient = rng.uniform(0.3, 0.5)
     touching_drawn = rng.random() < 0.3
@@ -87,14 +122,24 @@ def make_scene(seed, shape, *, families, n_objects, camera_height_m, tilt_deg, t
     specs = [shapes.make_object(f, rng) for f in names]
     if layout is not None:
         specs = [layout_spec(s, e) for s, e in zip(specs, layout)]
+    f_px = F_DAVIS_PX * shape[0] / SHAPES["davis"][0]
+    if "distance_m" in fr:  # 'far': the camera this far from the table along its axis
+        height = fr["distance_m"] * np.cos(np.radians(tilt))
+    if "coverage" in fr:  # 'close': the height at which the objects fill about this fraction of the image
+        area = sum(shapes.footprint_polygon(sp.prims).area for sp in specs)
+        top = max(sp.height_m for sp in specs)
+        z = f_px * np.sqrt(area / (fr["coverage"] * shape[0] * shape[1]))
+        height = float(np.clip(top + z, max(0.2, top + 0.06), 2.0))
     loss_draws = rng.uniform([0.1, 0.05], [0.3, 0.2], size=(n, 2))  # depth lost on shiny, on dark objects
 
-    f_px = F_DAVIS_PX * shape[0] / SHAPES["davis"][0]
     K = render.intrinsics(shape, f_px)
     Rot = render.tilt_rotation(tilt, axis)
     C0 = np.array([0.0, 0.0, height])
     rays = render.pixel_rays(K, Rot, height, shape)
-    placed = place(specs, rays, C0, touching, rng) if layout is None else layout_place(specs, layout, rays, C0)
+    if layout is None:
+        placed = place(specs, rays, C0, touching, rng, centred=fr.get("centred", False))
+    else:
+        placed = layout_place(specs, layout, rays, C0)
 
     cond = stream(seed, CONDITIONS)
     u_light, u_shadow, vig, g_light, g_dark = cond.random(5)
@@ -107,7 +152,7 @@ def make_scene(seed, shape, *, families, n_objects, camera_height_m, tilt_deg, t
 
     tex_rng = stream(seed, TEXTURE)
     region = visible_region(rays, C0, 0.0, inset_px=0).buffer(max(0.02, travel_m + 0.01))
-    table, table_pattern = render.table_texture(region.bounds, height / f_px, tex_rng)
+    table, table_pattern = render.table_texture(region.bounds, height / f_px, tex_rng, table_pattern)
     objects, depth_loss = [], {}
     for i, (k, pose, _) in enumerate(placed):
         spec = specs[k]
@@ -127,6 +172,7 @@ def make_scene(seed, shape, *, families, n_objects, camera_height_m, tilt_deg, t
         table=table, table_pattern=table_pattern,
         objects=objects, depth_loss=depth_loss, touching=bool(actual_touch), positives=positives,
         negatives=negatives, jaw_m=float(jaw_m),
+        framing=framing,
         options=dict(max_opening_m=float(max_opening_m), jaw_m=float(jaw_m), margin_m=float(margin_m),
                      touching_mode=bool(touching), families=list(families),
                      **({} if layout is None else {"layout": [dict(e) for e in layout]})),
@@ -215,10 +261,10 @@ def scene_meta(scene: Scene, C) -> dict:
     }
 
 
-def render_scene(seed: int, *, size="davis", shape=None, light: str = "light", shadows=False, families=None,
-                 n_objects=(1, 5), camera_height_m=(0.4, 0.8), tilt_deg=(0.0, 4.0), touching=None,
+def render_scene(seed: int, *, size="davis", shape=None, preset=None, framing=None, light: str = "light",
+                 shadows=False, families=None, n_objects=None, camera_height_m=None, tilt_deg=None, touching=None,
                  max_opening_m: float = 0.08, jaw_m: float = 0.018, margin_m: float = 0.005,
-                 layout=None) -> dict:
+                 layout=None, table_pattern=None) -> dict:
     """One synthetic RGB-D grasp sample, drawn from ``seed``.
 
     seed: non-negative int; the same seed (and arguments) give a
@@ -227,6 +273,7 @@ def render_scene(seed: int, *, size="davis", shape=None, light: str = "light", s
     with H); ``shape`` (H, W) overrides size.  The principal point is the
     image centre.  light: 'light', 'dark' (gain 0.15-0.3, noisier) or
     'random' (dark one time in three, from the seed).  shadows: cast shadows
+        "framing": scene.framing,
     (True, False or 'random').  families: the object families to draw from
     (default all of ``FAMILIES``).  n_objects: an int or an inclusive (low,
     high) range; objects that do not fit in the view are left out.
@@ -280,8 +327,10 @@ def render_scene(seed: int, *, size="davis", shape=None, light: str = "light", s
     (True, 'synthetic')
     """
     seed = check_seed(seed)
-    shape, kw = scene_args(size, shape, light, shadows, families, n_objects, camera_height_m, tilt_deg, touching,
-                           max_opening_m, jaw_m, margin_m)
+    shape, kw = scene_args(size, shape, light, shadows, families=families, n_objects=n_objects,
+                           camera_height_m=camera_height_m, tilt_deg=tilt_deg, touching=touching,
+                           max_opening_m=max_opening_m, jaw_m=jaw_m, margin_m=margin_m, framing=framing,
+                           preset=preset, table_pattern=table_pattern)
     scene = make_scene(seed, shape, layout=check_layout(layout), **kw)
     return sample_at(scene, scene.C0, stream(seed, SENSOR, 0))
 
