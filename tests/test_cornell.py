@@ -199,23 +199,28 @@ def write_pcd(path, rows):
 
 
 def test_depth_from_pcd_golden(tmp_path):
-    """A 2 x 3 image from three points (mm), range = |xyz| / 1000.
+    """A 2 x 3 image from three points (mm): value='range' gives |xyz| / 1000, the default 'z' gives z / 1000.
 
-    index 0 -> (0, 0): (0, 0, 1000) -> 1.0 m; index 4 -> (1, 1): (300, 400, 0)
-    -> 0.5 m; index 5 -> (1, 2): (1000, 2000, 2000) -> 3.0 m; the rgb column
-    (4.2e+06 style floats) is ignored; the other pixels have no point: 0.0.
+    index 0 -> (0, 0): (0, 0, 1000) -> range 1.0 m, Z 1.0 m; index 4 -> (1, 1):
+    (300, 400, 1200) -> range 1.3 m, Z 1.2 m; index 5 -> (1, 2): (1000, 2000,
+    2000) -> range 3.0 m, Z 2.0 m; the rgb column (4.2e+06 style floats) is
+    ignored; the other pixels have no point: 0.0.
     """
-    p = write_pcd(tmp_path / "pcd0100.txt", [(0, 0, 1000, 4.2108e06, 0), (300, 400, 0, 0, 4), (1000, 2000, 2000, 0, 5)])
-    d = cornell.depth_from_pcd(p, shape=(2, 3), inpaint=False)
+    p = write_pcd(tmp_path / "pcd0100.txt", [(0, 0, 1000, 4.2108e06, 0), (300, 400, 1200, 0, 4), (1000, 2000, 2000, 0, 5)])
+    d = cornell.depth_from_pcd(p, shape=(2, 3), inpaint=False, value="range")
     assert d.dtype == np.float32
-    np.testing.assert_allclose(d, [[1.0, 0, 0], [0, 0.5, 3.0]], rtol=1e-6)
+    np.testing.assert_allclose(d, [[1.0, 0, 0], [0, 1.3, 3.0]], rtol=1e-6)
+    z = cornell.depth_from_pcd(p, shape=(2, 3), inpaint=False)
+    np.testing.assert_allclose(z, [[1.0, 0, 0], [0, 1.2, 2.0]], rtol=1e-6)
+    with pytest.raises(ValueError, match="value"):
+        cornell.depth_from_pcd(p, shape=(2, 3), value="depth")
 
 
 def test_depth_from_pcd_inpaints_holes(tmp_path):
-    """A flat 0.8 m range with holes (also on the border) inpaints back to 0.8; measured pixels are unchanged."""
+    """A flat 0.8 m Z with holes (also on the border) inpaints back to 0.8; measured pixels are unchanged."""
     H, W = 6, 8
     holes = {0, 9, 10, 27, 47}
-    rows = [(0, 480, 640, 0, i) for i in range(H * W) if i not in holes]  # |(0, 480, 640)| = 800 mm
+    rows = [(0, 0, 800, 0, i) for i in range(H * W) if i not in holes]
     p = write_pcd(tmp_path / "pcd0100.txt", rows)
     raw = cornell.depth_from_pcd(p, shape=(H, W), inpaint=False)
     assert np.count_nonzero(raw == 0) == len(holes)
@@ -315,7 +320,8 @@ def test_save_load_sample_round_trip(tmp_path):
     assert back["objects"][0]["pose"] == [0.0, 1.0, 2.0]  # numpy arrays come back as lists
     m = back["meta"]
     assert (m["light"], m["seed"], m["source"], m["note"], m["index"]) == ("dark", 1, "synthetic", 0.5, 123)
-    assert m["depth_source"] == "tiff" and Path(m["paths"]["cpos"]).name == "pcd0123cpos.txt"
+    assert m["depth_source"] == "z_tiff" and Path(m["paths"]["cpos"]).name == "pcd0123cpos.txt"
+    assert m["K_source"] == "meta_json"
 
 
 @settings(max_examples=12, deadline=None)
@@ -346,15 +352,15 @@ def test_save_sample_writes_bgr_png_lzw_tiff_and_uint16_mask(tmp_path):
 
 
 def test_load_sample_depth_from_point_cloud(tmp_path):
-    """Without d.tiff the depth comes from pcdXXXX.txt (inpainted to the flat 0.8 m)."""
+    """Without d.tiff the depth comes from pcdXXXX.txt: its Z, 0.64 m (not the range 0.8 m), inpainted."""
     s = make_sample(seed=3, shape=(4, 5), n_objects=0)
     paths = cornell.save_sample(tmp_path, 100, s)
     paths["depth_tiff"].unlink()
     rows = [(0, 480, 640, 0, i) for i in range(20) if i != 7]
     write_pcd(paths["rgb"].parent / "pcd0100.txt", rows)
     back = cornell.load_sample(tmp_path, 100)
-    assert back["meta"]["depth_source"] == "pcd"
-    np.testing.assert_allclose(back["depth"], 0.8, rtol=1e-5)
+    assert back["meta"]["depth_source"] == "pointcloud" and back["meta"]["K_source"] == "meta_json"
+    np.testing.assert_allclose(back["depth"], 0.64, rtol=1e-5)
 
 
 def test_load_sample_no_depth(tmp_path):
@@ -379,7 +385,8 @@ def test_load_sample_mask_of_wrong_shape(tmp_path):
 
 
 def test_load_sample_real_cornell_files(tmp_path):
-    """Only rgb, cpos and the point cloud (no cneg, mask, meta): default K, no objects, source 'cornell'."""
+    """Only rgb, cpos and the point cloud (no cneg, mask, meta): no objects, source 'cornell'; the points all lie
+    on the optical axis, so no intrinsics can be fitted and K is the default."""
     folder = tmp_path / "03"
     folder.mkdir()
     rgb = np.zeros((2, 3, 3), np.uint8)
@@ -389,7 +396,8 @@ def test_load_sample_real_cornell_files(tmp_path):
     s = cornell.load_sample(tmp_path, 300)
     assert np.array_equal(s["K"], cornell.CORNELL_K)
     assert s["objects"] == [] and s["neg_grasps"].shape == (0, 5)
-    assert s["meta"]["source"] == "cornell" and s["meta"]["depth_source"] == "pcd"
+    assert s["meta"]["source"] == "cornell" and s["meta"]["depth_source"] == "pointcloud"
+    assert s["meta"]["K_source"] == "default"
     np.testing.assert_allclose(s["grasps"], [[1, 0.5, 2, 1, 0]])
     np.testing.assert_allclose(s["depth"], 1.0)
 
@@ -627,7 +635,7 @@ def test_load_sample_counts_missing_point_cloud_pixels(tmp_path):
     (tmp_path / "pcd0400cpos.txt").write_text("0 0\n1 0\n1 1\n0 1\n")
     write_pcd(tmp_path / "pcd0400.txt", [(0, 0, 800, 0, 0), ("nan", "nan", "nan", 0, 1), (0, 0, 900, 0, 4)])
     s = cornell.load_sample(tmp_path, 400)
-    assert s["meta"]["depth_missing"] == 4 and s["meta"]["depth_source"] == "pcd" and np.all(s["depth"] > 0)
+    assert s["meta"]["depth_missing"] == 4 and s["meta"]["depth_source"] == "pointcloud" and np.all(s["depth"] > 0)
 
 
 def _sample_with_meta(tmp_path, text=None, data=None):
@@ -675,3 +683,135 @@ def test_load_sample_objects_without_class_get_unknown(tmp_path):
     _sample_with_meta(tmp_path, text=_meta_doc(objects=[{"id": 3}, {"id": 5, "class": "cup"}]))
     objs = cornell.load_sample(tmp_path, 7)["objects"]
     assert [o["class"] for o in objs] == ["unknown", "cup"]
+
+
+# --------------------------------------------------------------------------- issue 10: Z, range and K of real copies
+
+
+def _real_cornell_files(root: Path, index: int, Z: np.ndarray, K: np.ndarray, pcd: bool, tiff: str | None):
+    """Write rgb + cpos and, as asked, a point cloud of the Z image ``Z`` seen through K and a d.tiff
+    holding the range ('range', GG-CNN's) or the Z ('z'), as real Cornell copies carry them (no meta.json)."""
+    H, W = Z.shape
+    v, u = np.mgrid[0:H, 0:W]
+    x = (u - K[0, 2]) / K[0, 0] * Z
+    y = (v - K[1, 2]) / K[1, 1] * Z
+    stem = root / f"pcd{index:04d}"
+    cv2.imwrite(str(stem) + "r.png", np.zeros((H, W, 3), np.uint8))
+    Path(str(stem) + "cpos.txt").write_text("1 1\n4 1\n4 3\n1 3\n")
+    if pcd:
+        pts = np.stack([x, y, Z], -1).reshape(-1, 3) * 1000.0
+        rows = [(*(repr(float(c)) for c in p), 0, i) for i, p in enumerate(pts)]
+        write_pcd(Path(str(stem) + ".txt"), rows)
+    if tiff is not None:
+        img = np.sqrt(x**2 + y**2 + Z**2) if tiff == "range" else Z
+        tifffile.imwrite(str(stem) + "d.tiff", img.astype(np.float32))
+    return stem
+
+
+@settings(max_examples=10, deadline=None)
+@given(st.floats(200, 900), st.floats(200, 900), st.floats(3, 12), st.floats(2, 9), st.integers(0, 2**31))
+def test_point_cloud_gives_back_its_intrinsics(fx, fy, cx, cy, seed):
+    """A point cloud made through a known K (every pixel, Z varying): load_sample fits K to 1e-6 and reads Z.
+
+    Fails on the old code, which used CORNELL_K and the range."""
+    K = np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1.0]])
+    Z = np.random.default_rng(seed).uniform(0.6, 1.5, (10, 14))
+    with tempfile.TemporaryDirectory() as d:
+        _real_cornell_files(Path(d), 7, Z, K, pcd=True, tiff="range")
+        s = cornell.load_sample(d, 7)
+    assert s["meta"]["K_source"] == "pointcloud_fit" and s["meta"]["depth_source"] == "pointcloud"
+    np.testing.assert_allclose(s["K"], K, rtol=1e-6, atol=1e-6)
+    assert s["meta"]["K_fit_rms_px"] < 1e-6
+    np.testing.assert_allclose(s["depth"], Z, rtol=1e-6)
+
+
+def test_fit_intrinsics_refuses_a_degenerate_cloud():
+    """All points on the optical axis (x / z constant): no K, nan rms; fewer than MIN_FIT_POINTS: no K."""
+    from course_lib.datasets import pcd
+
+    xyz = np.tile([0.0, 0.0, 1.0], (20, 1))
+    K, rms = pcd.fit_intrinsics(np.arange(20), xyz, (4, 5))
+    assert K is None and np.isnan(rms)
+    K, _ = pcd.fit_intrinsics(np.arange(3), np.random.default_rng(0).uniform(1, 2, (3, 3)), (4, 5))
+    assert K is None
+
+
+def test_range_tiff_without_meta_converts_to_true_z(tmp_path):
+    """A real copy with only GG-CNN's range TIFF: Z = r / sqrt(((u-cx)/fx)^2 + ((v-cy)/fy)^2 + 1) with the
+    default K gives back the true Z (the old code returned the range as if it were Z)."""
+    K = cornell.CORNELL_K
+    H, W = 480, 640
+    v, u = np.mgrid[0:H, 0:W]
+    Z = (0.8 + 0.65 * (H - 1 - v) / (H - 1)).astype(np.float64)  # an oblique table: 0.8 m at the bottom, 1.45 at the top
+    _real_cornell_files(tmp_path, 3, Z, K, pcd=False, tiff="range")
+    s = cornell.load_sample(tmp_path, 3)
+    assert s["meta"]["depth_source"] == "range_tiff" and s["meta"]["K_source"] == "default"
+    np.testing.assert_allclose(s["depth"], Z, rtol=1e-6)
+    corner = np.sqrt(((0 - K[0, 2]) / K[0, 0]) ** 2 + ((0 - K[1, 2]) / K[1, 1]) ** 2 + 1)
+    assert corner > 1.1  # at the corner the range is over 10 % longer than Z: the error the old loader made
+
+
+def test_point_cloud_wins_over_a_range_tiff(tmp_path):
+    K = np.array([[300.0, 0, 6.5], [0, 300.0, 4.5], [0, 0, 1]])
+    Z = np.full((10, 14), 1.2)
+    Z[3:6, 4:9] = 1.1
+    _real_cornell_files(tmp_path, 4, Z, K, pcd=True, tiff="range")
+    s = cornell.load_sample(tmp_path, 4)
+    assert s["meta"]["depth_source"] == "pointcloud"
+    np.testing.assert_allclose(s["depth"], Z, rtol=1e-6)
+
+
+def test_old_grasplab_z_tiff_is_still_read_as_z(tmp_path):
+    """Our save_sample's TIFFs hold Z, and its meta.json says so ("depth_tiff": "z").  A build written before
+    that key existed (meta.json without it) is still read as Z, since a meta.json beside the TIFF marks it ours;
+    a meta.json that says "range" converts."""
+    s = make_sample(seed=8, n_objects=0)
+    paths = cornell.save_sample(tmp_path, 9, s)
+    doc = json.loads(paths["meta"].read_text())
+    assert doc["depth_tiff"] == "z"
+    del doc["depth_tiff"]  # the old writer's meta.json
+    paths["meta"].write_text(json.dumps(doc))
+    back = cornell.load_sample(tmp_path, 9)
+    assert back["meta"]["depth_source"] == "z_tiff"
+    assert np.array_equal(back["depth"], s["depth"])
+    doc["depth_tiff"] = "range"
+    paths["meta"].write_text(json.dumps(doc))
+    conv = cornell.load_sample(tmp_path, 9)
+    assert conv["meta"]["depth_source"] == "range_tiff"
+    np.testing.assert_allclose(conv["depth"], cornell.range_to_z(s["depth"], s["K"]))
+    doc["depth_tiff"] = "disparity"
+    paths["meta"].write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match=r"pcd0009meta\.json.*depth_tiff"):
+        cornell.load_sample(tmp_path, 9)
+
+
+def test_save_sample_does_not_store_the_derived_meta(tmp_path):
+    s = make_sample(seed=9, n_objects=0)
+    s["meta"] = {**s["meta"], "depth_source": "range_tiff", "K_source": "pointcloud_fit", "K_fit_rms_px": 0.1}
+    paths = cornell.save_sample(tmp_path, 1, s)
+    stored = json.loads(paths["meta"].read_text())["meta"]
+    assert not {"depth_source", "K_source", "K_fit_rms_px"} & set(stored)
+
+
+def test_object_ids_from_z_txt(tmp_path):
+    """z.txt maps image numbers to object numbers; object_wise folds never share an object."""
+    from course_lib.datasets import splits
+
+    s = make_sample(seed=10, n_objects=0)
+    for i in range(100, 106):
+        cornell.save_sample(tmp_path, i, s)
+    (tmp_path / "z.txt").write_text("100 1 mug\n101 1 mug\n102 2 pen\n103 3 cup red\n\n104 3 cup\n105 4 box\n")
+    ds = cornell.CornellDataset(tmp_path)
+    ids = ds.object_ids()
+    assert ids == ["1", "1", "2", "3", "3", "4"]
+    for train, test in splits.object_wise(ids, folds=2, seed=0, indices=ds.indices):
+        assert not {ids[ds.indices.index(i)] for i in train} & {ids[ds.indices.index(i)] for i in test}
+    (tmp_path / "z.txt").write_text("100 1\nbanana\n")
+    with pytest.raises(ValueError, match=r"z\.txt, line 2"):
+        ds.object_ids()
+    (tmp_path / "z.txt").write_text("100 1\n")
+    with pytest.raises(ValueError, match=r"no object for images \[101"):
+        ds.object_ids()
+    (tmp_path / "z.txt").unlink()
+    with pytest.raises(FileNotFoundError, match="z.txt"):
+        ds.object_ids()

@@ -52,8 +52,8 @@ def roots(tmp_path_factory):
     for i in range(5, H * W):
         rows.append(f"{rng.uniform(-50, 50):.3f} {rng.uniform(-50, 50):.3f} {rng.uniform(600, 900):.3f} 4.2e+06 {i}")
     (pcd / "pcd0000.txt").write_text("\n".join(rows) + "\n")
-    assert valid_sample(cornell.load_sample(scene, 3))["meta"]["depth_source"] == "tiff"
-    assert valid_sample(cornell.load_sample(pcd, 0))["meta"]["depth_source"] == "pcd"
+    assert valid_sample(cornell.load_sample(scene, 3))["meta"]["depth_source"] == "z_tiff"
+    assert valid_sample(cornell.load_sample(pcd, 0))["meta"]["depth_source"] == "pointcloud"
     return {"scene": (scene, 3), "pcd": (pcd, 0)}
 
 

@@ -6,22 +6,30 @@ Files of sample ``i`` (``XXXX`` = ``f"{i:04d}"``), as in the real dataset:
 * ``pcdXXXX.txt``: the Kinect point cloud, PCD v.7 ascii;
 * ``pcdXXXXcpos.txt`` / ``pcdXXXXcneg.txt``: positive / negative grasp
   rectangles, 4 lines of ``x y`` per rectangle, p0 -> p1 the opening edge;
-* ``pcdXXXXd.tiff``: float32 depth in metres, as GG-CNN's
-  ``generate_cornell_depth`` makes it from the point cloud (optional);
+* ``pcdXXXXd.tiff``: float32 depth in metres (optional).  In real copies
+  GG-CNN's ``generate_cornell_depth`` made it from the point cloud, and it
+  holds each point's Euclidean range sqrt(x^2 + y^2 + z^2), not its Z;
+  GraspLab's ``save_sample`` writes camera Z, and says so in meta.json
+  (``"depth_tiff": "z"``).  ``load_sample`` tells the two apart by the
+  meta.json beside a GraspLab tiff and always returns Z;
 
 and, written by GraspLab's synthetic sets (``save_sample``):
 
 * ``pcdXXXXmask.png``: uint16 instance ids, 0 = background (lossless PNG);
 * ``pcdXXXXmeta.json``: ``{"version": 1, "K": 3x3, "objects": [{"id", "class",
-  ...}], "meta": {light, seed, source, ...}}``.
+  ...}], "meta": {light, seed, source, ...}, "depth_tiff": "z"}``;
+
+and, in real copies, ``z.txt``: one line per image, ``<image number>
+<object number> [description]``, which ``load_object_ids`` reads for the
+object-wise folds.
 
 The real set keeps the files in folders ``01`` .. ``10`` (others repack them
 by kind, e.g. ``image/``, ``pos_label/``); ``save_sample`` writes index ``i``
 into ``f"{i // 100:02d}"``, and the readers find files by name anywhere
 under the root, never by folder.
 
-Default intrinsics, when a sample has no meta.json: the Cornell set
-publishes no calibration, so ``CORNELL_K`` uses fx = fy = 570.3 px (the
+Intrinsics: from meta.json, else fitted to the sample's point cloud, else
+the default: the Cornell set publishes no calibration, so ``CORNELL_K`` uses fx = fy = 570.3 px (the
 commonly quoted Kinect v1 focal length at 640 x 480) and the image centre
 (319.5, 239.5).  Treat it as approximate.
 
@@ -46,7 +54,7 @@ import numpy as np
 from course_lib import checks
 from course_lib.datasets import _fileio as _io
 from course_lib.datasets.cornell_rects import load_rects, save_rects
-from course_lib.datasets.pcd import CORNELL_SHAPE, depth_and_missing_from_pcd, depth_from_pcd
+from course_lib.datasets.pcd import CORNELL_SHAPE, depth_from_pcd, depth_image, fit_intrinsics, read_pcd
 from course_lib.grasp import as_grasps
 
 __all__ = [
@@ -55,6 +63,9 @@ __all__ = [
     "load_rects",
     "save_rects",
     "load_depth",
+    "range_to_z",
+    "load_object_ids",
+    "TIFF_KINDS",
     "depth_from_pcd",
     "load_sample",
     "save_sample",
@@ -62,6 +73,8 @@ __all__ = [
     "CornellDataset",
 ]
 
+TIFF_KINDS = ("z", "range")  # what a d.tiff may hold; meta.json's "depth_tiff" says which
+MAX_FIT_RMS_PX = 2.0  # a point-cloud intrinsics fit worse than this (pixels rms) is not used
 CORNELL_K = np.array([[570.3, 0.0, 319.5], [0.0, 570.3, 239.5], [0.0, 0.0, 1.0]])
 
 # file name suffix after "pcdXXXX" -> kind
@@ -76,7 +89,7 @@ _KINDS = {
 }
 _NAME = re.compile(r"^pcd(\d{4,})(r\.png|d\.tiff|cpos\.txt|cneg\.txt|mask\.png|meta\.json|\.txt)$")
 _SUFFIX = {kind: suffix for suffix, kind in _KINDS.items()}
-_DERIVED_META = ("index", "paths", "depth_source", "depth_missing")  # set by load_sample, not stored
+_DERIVED_META = ("index", "paths", "depth_source", "depth_missing", "K_source", "K_fit_rms_px")  # set by load_sample, not stored
 
 
 # --------------------------------------------------------------------------- depth
@@ -231,33 +244,84 @@ def _check_files_complete(index: int, files: dict[str, Path], build_root: Path |
         )
 
 
+def range_to_z(r, K) -> np.ndarray:
+    """Camera Z (H, W) float32 from a Euclidean range image ``r`` (metres, 0 = missing) and intrinsics K.
+
+    Z = r / sqrt(((u - cx) / fx)^2 + ((v - cy) / fy)^2 + 1) at pixel (u, v)
+    (the ray through the pixel has length sqrt(a^2 + b^2 + 1) per unit Z).
+    Missing readings (0) stay 0.
+
+    >>> K = np.array([[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1]])
+    >>> range_to_z(np.array([[2.0, 2.0]], np.float32), K)
+    array([[2.       , 1.4142135]], dtype=float32)
+    """
+    r = np.asarray(r, dtype=np.float64)
+    fx, fy, cx, cy = checks.check_K(K)
+    v, u = np.mgrid[0:r.shape[0], 0:r.shape[1]]
+    scale = np.sqrt(((u - cx) / fx) ** 2 + ((v - cy) / fy) ** 2 + 1.0)
+    return (r / scale).astype(np.float32)
+
+
+def _tiff_kind(meta_json: dict, meta_path: Path | None) -> str:
+    """'z' or 'range': what a sample's ``d.tiff`` holds (see ``load_sample``)."""
+    if meta_path is None:
+        return "range"  # no meta.json: a real Cornell copy, whose tiffs GG-CNN's script made (ranges)
+    kind = meta_json.get("depth_tiff", "z")  # GraspLab's writer: Z (stated since issue 10, implied before)
+    if kind not in TIFF_KINDS:
+        raise ValueError(f"{meta_path}: 'depth_tiff' must be one of {list(TIFF_KINDS)}, got {str(kind)[:40]!r}")
+    return kind
+
+
+def _depth_and_K(index: int, files: dict[str, Path], shape, meta_json: dict, meta_path: Path | None):
+    """(depth Z, n_missing, K, meta entries saying where each came from) of one sample."""
+    stem = f"pcd{index:04d}"
+    how: dict = {}
+    if "K" in meta_json:
+        K, how["K_source"] = _io.K_matrix(meta_json["K"], name=f"{meta_path}: K"), "meta_json"
+    else:
+        K, how["K_source"] = CORNELL_K.copy(), "default"
+    if "pcd" in files:
+        idx, xyz, _ = read_pcd(files["pcd"], shape, files["rgb"])
+        depth, n_missing = depth_image(idx, xyz, shape, inpaint=True, value="z")
+        how["depth_source"] = "pointcloud"
+        if how["K_source"] == "default":
+            fitted, rms = fit_intrinsics(idx, xyz, shape)
+            if fitted is not None and rms <= MAX_FIT_RMS_PX:
+                K, how["K_source"] = fitted, "pointcloud_fit"
+            how["K_fit_rms_px"] = rms
+        return depth, n_missing, K, how
+    if "depth_tiff" not in files:
+        raise FileNotFoundError(
+            f"{files['rgb'].parent}: sample {index} has no depth: neither {stem}d.tiff nor the point cloud "
+            f"{stem}.txt was found"
+        )
+    raw = _io.read_float_tiff(files["depth_tiff"])
+    if raw.shape != shape:
+        raise ValueError(
+            f"{files['depth_tiff']}: depth shape {raw.shape} does not match the RGB image "
+            f"{files['rgb'].name} shape {shape}"
+        )
+    depth, n_missing = _io.depth_from_file(raw, files["depth_tiff"])
+    if _tiff_kind(meta_json, meta_path) == "range":
+        depth = range_to_z(depth, K)
+        how["depth_source"] = "range_tiff"
+    else:
+        how["depth_source"] = "z_tiff"
+    return depth, n_missing, K, how
+
+
 def _load_files(index: int, files: dict[str, Path], build_root: Path | None = None) -> dict:
     """A sample dict from the files of one index (see ``load_sample``); ``build_root``: the GraspLab build it is in."""
     stem = f"pcd{index:04d}"
     _check_files_complete(index, files, build_root)
     rgb = _io.read_rgb(files["rgb"])
     shape = rgb.shape[:2]
-    if "depth_tiff" in files:
-        raw = _io.read_float_tiff(files["depth_tiff"])
-        if raw.shape != shape:
-            raise ValueError(
-                f"{files['depth_tiff']}: depth shape {raw.shape} does not match the RGB image "
-                f"{files['rgb'].name} shape {shape}"
-            )
-        (depth, n_missing), depth_source = _io.depth_from_file(raw, files["depth_tiff"]), "tiff"
-    elif "pcd" in files:
-        (depth, n_missing), depth_source = depth_and_missing_from_pcd(files["pcd"], shape, True, files["rgb"]), "pcd"
-    else:
-        raise FileNotFoundError(
-            f"{files['rgb'].parent}: sample {index} has no depth: neither {stem}d.tiff nor the point cloud "
-            f"{stem}.txt was found"
-        )
-    if "cpos" not in files:
-        raise FileNotFoundError(f"{files['rgb'].parent}: sample {index} has no grasp file {stem}cpos.txt")
     meta_json, meta_path = {}, files.get("meta")
     if meta_path is not None:
         meta_json = _io.read_json(meta_path)
-    K = _io.K_matrix(meta_json.get("K", CORNELL_K), name=f"{meta_path}: K")
+    depth, n_missing, K, how = _depth_and_K(index, files, shape, meta_json, meta_path)
+    if "cpos" not in files:
+        raise FileNotFoundError(f"{files['rgb'].parent}: sample {index} has no grasp file {stem}cpos.txt")
     meta = meta_json.get("meta", {})
     if not isinstance(meta, dict):
         raise ValueError(f"{meta_path}: 'meta' must be a JSON object")
@@ -265,8 +329,8 @@ def _load_files(index: int, files: dict[str, Path], build_root: Path | None = No
     meta.setdefault("source", "cornell")
     meta["index"] = index
     meta["paths"] = {kind: str(p) for kind, p in sorted(files.items())}
-    meta["depth_source"] = depth_source
     meta["depth_missing"] = n_missing
+    meta.update(how)
     sample = {
         "rgb": rgb,
         "depth": depth,
@@ -287,17 +351,29 @@ def load_sample(root: os.PathLike | str, index: int) -> dict:
     without searching the tree).
     Returns the course sample dict:
 
-    * ``rgb`` (H, W, 3) uint8; ``depth`` (H, W) float32 metres, from
-      ``pcdXXXXd.tiff`` if present, else from the point cloud
-      ``pcdXXXX.txt`` (``depth_from_pcd``, inpainted);
-    * ``K`` 3x3 float64 from meta.json, else ``CORNELL_K``;
+    * ``rgb`` (H, W, 3) uint8; ``depth`` (H, W) float32 camera Z in metres:
+      from the point cloud ``pcdXXXX.txt`` when there is one (its z,
+      ``depth_from_pcd``, inpainted; ``meta['depth_source'] = 'pointcloud'``),
+      else from ``pcdXXXXd.tiff``.  A TIFF is a Z image when a meta.json
+      stands beside it (GraspLab's ``save_sample`` writes both, and states
+      ``"depth_tiff": "z"`` in meta.json; meta.json may say ``"range"``
+      instead): ``'z_tiff'``.  A TIFF without a meta.json is taken as what
+      GG-CNN's conversion script wrote into real Cornell copies, each
+      point's Euclidean range sqrt(x^2 + y^2 + z^2), and is converted to Z
+      with K (``range_to_z``): ``'range_tiff'``;
+    * ``K`` 3x3 float64: from meta.json (``meta['K_source'] = 'meta_json'``);
+      else, with a point cloud, fitted to its points (``pcd.fit_intrinsics``,
+      least squares on u = fx x/z + cx, v = fy y/z + cy; ``'pointcloud_fit'``,
+      the fit's rms in ``meta['K_fit_rms_px']``; a fit worse than
+      ``MAX_FIT_RMS_PX`` is not used); else ``CORNELL_K`` (``'default'``);
     * ``grasps`` (M, 5) from cpos, ``neg_grasps`` (M', 5) from cneg ((0, 5)
       when there is no cneg file);
     * ``objects``: ``[{"id", "class", "mask" (H, W) bool, ...}]`` from the
       mask PNG and meta.json (ids not in meta.json get class "unknown"), or
       ``[]`` without a mask;
     * ``meta``: meta.json's "meta" plus ``source`` ("cornell" unless stated),
-      ``index``, ``paths`` ({kind: path}) and ``depth_source`` ("tiff"/"pcd").
+      ``index``, ``paths`` ({kind: path}), ``depth_source`` ('pointcloud',
+      'z_tiff' or 'range_tiff') and ``K_source`` (above).
 
     * ``meta['depth_missing']``: how many depth readings the file marked
       missing (NaN/inf in the TIFF, pixels with no valid point in the point
@@ -329,6 +405,45 @@ def load_sample(root: os.PathLike | str, index: int) -> dict:
     if "rgb" not in files:
         raise FileNotFoundError(f"{root}: no pcd{index:04d}r.png under it{_finish_hint(root if build else None)}")
     return _load_files(index, files, root if build is not None and index in _build_indices(build, root) else None)
+
+
+def load_object_ids(root: os.PathLike | str) -> dict[int, str]:
+    """{image index: object id} from the Cornell ``z.txt`` under ``root`` (searched at any depth).
+
+    Each non-blank line is ``<image number> <object number> [description
+    ...]`` (the description, free text, is ignored); the object number is
+    returned as a string so that it can be any token.  These ids make the
+    object-wise folds (``splits.object_wise``).  FileNotFoundError when
+    there is no z.txt (the object-wise folds need it); ValueError naming the
+    file and line for a line without two fields, an image number that is
+    not a non-negative integer, or an image listed twice.
+
+    >>> import tempfile, pathlib
+    >>> root = pathlib.Path(tempfile.mkdtemp()); _ = (root / "z.txt").write_text("100 3 mug\\n101 3 mug\\n")
+    >>> load_object_ids(root)
+    {100: '3', 101: '3'}
+    """
+    root = _check_root(root)
+    found = sorted(p for p in root.rglob("z.txt") if p.is_file())
+    if not found:
+        raise FileNotFoundError(f"{root}: no z.txt (Cornell's image -> object table) under it; the object-wise "
+                                "folds need it")
+    if len(found) > 1:
+        raise ValueError(f"{root}: two z.txt files, {found[0]} and {found[1]}; keep one")
+    out: dict[int, str] = {}
+    with open(found[0], encoding="utf-8", errors="replace") as fh:
+        for lineno, line in enumerate(fh, start=1):
+            parts = line.split()
+            if not parts:
+                continue
+            if len(parts) < 2 or not parts[0].isdigit():
+                raise ValueError(f"{found[0]}, line {lineno}: expected '<image number> <object number> ...', "
+                                 f"got {line.strip()[:80]!r}")
+            i = int(parts[0])
+            if i in out:
+                raise ValueError(f"{found[0]}, line {lineno}: image {i} is listed twice")
+            out[i] = parts[1]
+    return out
 
 
 def _build_indices(manifest: dict, root: Path) -> set[int]:
@@ -415,7 +530,7 @@ def save_sample(root: os.PathLike | str, index: int, sample: dict, overwrite: bo
     if not isinstance(meta, dict):
         raise ValueError("sample['meta']: expected a dict")
     meta = _io.to_jsonable({k: v for k, v in meta.items() if k not in _DERIVED_META}, "sample['meta']")
-    doc = {"version": 1, "K": K.tolist(), "objects": listed, "meta": meta}
+    doc = {"version": 1, "K": K.tolist(), "depth_tiff": "z", "objects": listed, "meta": meta}
 
     folder = root / sample_folder(index)
     stem = f"pcd{index:04d}"
@@ -501,6 +616,18 @@ class CornellDataset:
 
     def __len__(self) -> int:
         return len(self.indices)
+
+    def object_ids(self) -> list[str]:
+        """The object id of each sample in ``indices`` order, from the root's ``z.txt`` (``load_object_ids``).
+
+        For ``splits.object_wise(ds.object_ids(), ...)``.  ValueError naming
+        z.txt when it does not list one of the samples.
+        """
+        table = load_object_ids(self.root)
+        missing = [i for i in self.indices if i not in table]
+        if missing:
+            raise ValueError(f"{self.root}: z.txt lists no object for images {missing[:10]}")
+        return [table[i] for i in self.indices]
 
     def __getitem__(self, i) -> dict:
         try:
