@@ -41,7 +41,7 @@ def _loop_pcd(path: Path, shape) -> np.ndarray:
             except ValueError:
                 continue
             i = int(parts[4])
-            img[i // shape[1], i % shape[1]] = np.sqrt(x * x + y * y + z * z) / 1000.0
+            img[i // shape[1], i % shape[1]] = max(z, 0.0) / 1000.0  # camera Z, as depth_from_pcd reads it
     return img
 
 
