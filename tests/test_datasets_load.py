@@ -39,7 +39,7 @@ def data_dir(tmp_path, monkeypatch):
 
 
 def test_known_names():
-    assert datasets.known_names() == ["tiny", "small", "full"]
+    assert datasets.known_names() == ["tiny", "small", "full", "test"]
 
 
 def test_data_dir_default_and_override(tmp_path, monkeypatch):
@@ -71,7 +71,7 @@ def test_load_directory_path(data_dir):
 
 
 def test_load_unknown_name_lists_known_names(data_dir):
-    with pytest.raises(ValueError, match=r"unknown dataset 'medium'.*\['tiny', 'small', 'full'\]"):
+    with pytest.raises(ValueError, match=r"unknown dataset 'medium'.*\['tiny', 'small', 'full', 'test'\]"):
         datasets.load("medium")
 
 

@@ -39,12 +39,17 @@ from course_lib.datasets.synthetic.events import render_event_sequence
 from course_lib.datasets.synthetic.manifest import (COMPLETE, INCOMPLETE, MANIFEST, read_manifest, with_status,
                                                     write_manifest)
 from course_lib.datasets.synthetic.scene import GENERATOR, VERSION, render_scene
-from course_lib.datasets.synthetic.seeds import CONDITIONS, SEED_STRIDE, scene_seed, stream
+from course_lib.datasets.synthetic.seeds import CONDITIONS, SEED_STRIDE, TEST_SEED, scene_seed, stream
 
-__all__ = ["build", "check_build", "sequence_folder", "BUILD_SIZES", "SEQUENCE_COUNTS", "SEQUENCE_FRAMES", "SEQUENCE_SEED_OFFSET",
-           "SEQUENCE_EMULATOR", "MAX_SCENES", "MAX_SEQUENCES"]
+__all__ = ["build", "check_build", "sequence_folder", "BUILD_SIZES", "SEQUENCE_COUNTS", "SEQUENCE_FRAMES",
+           "SEQUENCE_SEED_OFFSET", "SEQUENCE_EMULATOR", "MAX_SCENES", "MAX_SEQUENCES", "SIZE_SEEDS", "TEST_SEED",
+           "TEST_MIN_POSITIVE", "count_positive_scenes"]
 
-BUILD_SIZES = {"tiny": 32, "small": 1000, "full": 8753}  # 'full' is the size of the NeuroGrasp set
+# 'full' is the size of the NeuroGrasp set.  'test' is the fresh-seed test set: 240 scenes from the reserved
+# TEST_SEED, so that at least TEST_MIN_POSITIVE of them have a positive grasp (the build checks it).
+BUILD_SIZES = {"tiny": 32, "small": 1000, "full": 8753, "test": 240}
+SIZE_SEEDS = {"test": TEST_SEED}  # a size's own seed (build's seed=None); every other size defaults to 0
+TEST_MIN_POSITIVE = 200  # the 'test' build refuses to call itself complete with fewer scenes that have a positive
 SEQUENCE_COUNTS = {"tiny": 8, "small": 100, "full": 1000}  # build's default number of event sequences
 SEQUENCE_FRAMES = {"tiny": (1, 2), "default": (3, 6)}  # RGB frames per build sequence (inclusive range), at 30 Hz
 SEQUENCE_SEED_OFFSET = 500_000  # build sequence i of a set with seed s uses scene_seed(s, 500_000 + i)
@@ -69,6 +74,23 @@ def sequence_folder(index: int) -> str:
 # 1. the request
 
 
+def _check_seed_for(size_name: str, seed) -> int:
+    """The set seed of a build of ``size_name`` (None: the size's own, ``SIZE_SEEDS`` or 0), or ValueError.
+
+    The test set's seed is reserved: 'test' takes only TEST_SEED, and no other size takes it.
+    """
+    if seed is None:
+        return SIZE_SEEDS.get(size_name, 0)
+    seed = check_seed(seed)
+    if size_name == "test" and seed != TEST_SEED:
+        raise ValueError(f"seed: the 'test' set is always built from its reserved seed TEST_SEED = {TEST_SEED}, "
+                         f"got {seed}; leave seed out (None), or build another size for other seeds")
+    if size_name != "test" and seed == TEST_SEED:
+        raise ValueError(f"seed: {seed} is TEST_SEED, reserved for the fresh-seed test set (size 'test'), so that "
+                         "no training or validation set shares a scene with it; choose another seed")
+    return seed
+
+
 def _check_request(size, seed, sequences) -> tuple[int, str, int, int | None]:
     """(n scenes, the size's name, seed, sequences or None), or ValueError naming the bad argument."""
     if isinstance(size, str):
@@ -82,7 +104,7 @@ def _check_request(size, seed, sequences) -> tuple[int, str, int, int | None]:
             raise ValueError(f"{err} (size is one of {list(BUILD_SIZES)} or a number of scenes, "
                              f"at most MAX_SCENES = {MAX_SCENES})") from None
         size_name = str(n)
-    seed = check_seed(seed)
+    seed = _check_seed_for(size_name, seed)
     if sequences is not None:
         try:
             sequences = check_int(sequences, "sequences", low=0, high=MAX_SEQUENCES)
@@ -342,7 +364,30 @@ def _write_sequences(out: Path, staging: Path, entries: list, previous: dict, re
         _write_sequence(out, staging, entry, old)
 
 
-def check_build(out_dir, size, seed: int = 0, overwrite: bool = False, sequences=None) -> None:
+def count_positive_scenes(out_dir, n: int) -> int:
+    """How many of the scenes 0..n-1 written in ``out_dir`` (Cornell layout) have at least one positive grasp.
+
+    A scene counts when its ``pcdXXXXcpos.txt`` holds a rectangle (``cornell.load_rects``); a missing file
+    raises FileNotFoundError naming it.
+    """
+    from course_lib.datasets import cornell
+
+    out = Path(out_dir)
+    return sum(len(cornell.load_rects(_scene_paths(out, i)[2])) > 0 for i in range(n))
+
+
+def _check_test_set(out: Path, manifest: dict) -> dict:
+    """The 'test' build's manifest with ``with_positive``; RuntimeError if fewer than TEST_MIN_POSITIVE."""
+    k = count_positive_scenes(out, manifest["n"])
+    if k < TEST_MIN_POSITIVE:
+        raise RuntimeError(
+            f"{out}: only {k} of the test set's {manifest['n']} scenes have a positive grasp, fewer than "
+            f"TEST_MIN_POSITIVE = {TEST_MIN_POSITIVE}; the generator labels fewer scenes than it did, so raise "
+            "BUILD_SIZES['test'] (course_lib/datasets/synthetic/builder.py). The set stays marked incomplete")
+    return {**manifest, "with_positive": k}
+
+
+def check_build(out_dir, size, seed=None, overwrite: bool = False, sequences=None) -> None:
     """Raise the ValueError that ``build`` with these arguments would raise before writing anything, else None.
 
     For a command line that checks its arguments before it prints a banner; it writes nothing.
@@ -357,17 +402,31 @@ def check_build(out_dir, size, seed: int = 0, overwrite: bool = False, sequences
     _plan(Path(out_dir), n, size_name, seed, sequences, overwrite)
 
 
-def build(out_dir, size, seed: int = 0, overwrite: bool = False, resume: bool = True, progress: bool = True,
+def build(out_dir, size, seed=None, overwrite: bool = False, resume: bool = True, progress: bool = True,
           sequences=None) -> Path:
     """Write a synthetic grasp set in the Cornell layout, with event sequences; returns the directory.
 
     out_dir: the directory (made if missing).  size: 'tiny' (32 scenes),
-    'small' (1000), 'full' (8753, the size of the NeuroGrasp set) or a
-    positive int, at most ``MAX_SCENES`` (100,000).  seed: the set's seed;
-    scene i is ``render_scene(scene_seed(seed, i), light=..., shadows=...)``
-    (``seed * 1_000_003 + i``), 260 x 346, dark one time in three and with
-    shadows one in two, drawn from that seed; it is written by
-    ``cornell.save_sample`` (files ``pcdXXXX*`` in ``f"{i // 100:02d}"``).
+    'small' (1000), 'full' (8753, the size of the NeuroGrasp set), 'test'
+    (240, the fresh-seed test set, below) or a positive int, at most
+    ``MAX_SCENES`` (100,000).  seed: the set's seed (None: the size's own,
+    0 for every size but 'test'); scene i is ``render_scene(scene_seed(seed,
+    i), light=..., shadows=...)`` (``seed * 1_000_003 + i``), 260 x 346,
+    dark one time in three and with shadows one in two, drawn from that
+    seed; it is written by ``cornell.save_sample`` (files ``pcdXXXX*`` in
+    ``f"{i // 100:02d}"``).
+
+    The test set ('test'): seed ``TEST_SEED`` (7919), reserved for it:
+    'test' with any other seed, and any other size with TEST_SEED, raise
+    ValueError, so no other GraspLab build shares a scene seed with it (a
+    build's seeds lie in ``[seed * 1_000_003, (seed + 1) * 1_000_003)``).
+    It has the same light and shadow mix as every build and no event
+    sequences by default.  Its 240 scenes are more than the 200 it promises
+    with a positive grasp: the build counts them (``with_positive`` in its
+    manifest) and, with fewer than ``TEST_MIN_POSITIVE`` (200), raises
+    RuntimeError and leaves the set marked incomplete.  GraspLab's own
+    choice: a fixed count, not "render until 200", so scene i of the test
+    set is the same seed whatever the generator labels.
 
     sequences: how many event sequences to emulate as well, at most
     ``MAX_SEQUENCES`` (10,000); None: the size's default in
@@ -409,5 +468,7 @@ def build(out_dir, size, seed: int = 0, overwrite: bool = False, resume: bool = 
                          f"synthetic {size_name} sequences")
     finally:
         shutil.rmtree(staging, ignore_errors=True)
+    if size_name == "test":
+        manifest = _check_test_set(out, manifest)
     write_manifest(out, with_status(manifest, COMPLETE))
     return out
