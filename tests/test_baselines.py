@@ -117,3 +117,103 @@ def test_checkpoint_refuses_pickles_damage_and_bad_values(tmp_path):
         assert "flipped.pt" in str(e)
     else:  # a byte zip and torch both ignore (alignment padding): the same values
         assert (back.w, back.h) == (8.0, 3.0)
+
+
+# --------------------------------------------------------------------------- MaskPCABaseline (issue 10)
+
+
+def _ellipse(shape, cx, cy, a, b, phi):
+    """Mask of an ellipse with semi-axes a (major, at angle phi counter-clockwise on screen) and b."""
+    v, u = np.mgrid[0:shape[0], 0:shape[1]]
+    dx, dy = u - cx, -(v - cy)  # y up, so phi turns counter-clockwise on screen
+    p = dx * np.cos(phi) + dy * np.sin(phi)
+    q = -dx * np.sin(phi) + dy * np.cos(phi)
+    return (p / a) ** 2 + (q / b) ** 2 <= 1.0
+
+
+def _angle_mod_pi(a, b):
+    d = abs((a - b + np.pi / 2) % np.pi - np.pi / 2)
+    return d
+
+
+@settings(max_examples=40, deadline=None)
+@given(phi=st.floats(-np.pi, np.pi), a=st.floats(16, 28), ratio=st.floats(0.3, 0.6),
+       cx=st.floats(30, 50), cy=st.floats(30, 50))
+def test_mask_pca_closes_along_an_ellipses_minor_axis(phi, a, ratio, cx, cy):
+    """An ellipse whose major axis is at phi: theta is phi + 90 deg (the minor axis, mod 180 deg) within
+    2 deg, the centre is the ellipse's within 0.5 px (pixelisation), and w is the minor extent 2 b (+- 1.5 px)
+    times 1.2."""
+    from course_lib.baselines import MaskPCABaseline
+
+    b = a * ratio
+    mask = _ellipse((80, 80), cx, cy, a, b, phi)
+    out = MaskPCABaseline(h=5.0).predict({"objects": [{"id": 1, "class": "e", "mask": mask}]})
+    assert out.shape == (1, 6)
+    x, y, w, h, theta, score = out[0]
+    assert abs(x - cx) < 0.5 and abs(y - cy) < 0.5
+    assert np.degrees(_angle_mod_pi(theta, phi + np.pi / 2)) < 2.0
+    assert abs(w / 1.2 - 2 * b) < 1.5
+    assert h == 5.0 and score == pytest.approx(mask.sum() / mask.size)
+    assert -np.pi / 2 <= theta < np.pi / 2
+
+
+def test_mask_pca_by_hand_and_its_options():
+    """A 4 x 16 bar (rows 8..11, cols 2..17): minor axis vertical, theta = -pi/2, minor extent 4 px, so
+    w = 4 * 1.2 = 4.8; h None -> 0.5 * w = 2.4; margin 0 -> w = 4; two bars sort by area."""
+    from course_lib.baselines import MaskPCABaseline, mask_axes
+
+    bar = _mask((20, 40), 8, 12, 2, 18)
+    small = _mask((20, 40), 2, 5, 30, 32)  # 3 tall, 2 wide: minor axis horizontal (theta 0), extent 2
+    c, t, minor, major = mask_axes(bar)
+    assert c.tolist() == [9.5, 9.5] and t == pytest.approx(-np.pi / 2) and (minor, major) == (4.0, 16.0)
+    out = MaskPCABaseline().predict({"objects": [{"id": 1, "class": "s", "mask": small},
+                                                 {"id": 2, "class": "b", "mask": bar}]})
+    np.testing.assert_allclose(out[0], [9.5, 9.5, 4.8, 2.4, -np.pi / 2, 64 / 800])
+    np.testing.assert_allclose(out[1], [30.5, 3.0, 2.4, 1.2, 0.0, 6 / 800], atol=1e-12)
+    np.testing.assert_allclose(MaskPCABaseline(h=3, margin=0).predict({"objects": [{"id": 1, "mask": bar}]})[0, 2:4], [4, 3])
+
+
+def test_mask_pca_bad_input_names_the_argument():
+    from course_lib.baselines import MaskPCABaseline, mask_axes
+
+    for kwargs, name in [({"h": 0.0}, "h"), ({"h_fraction": -1.0}, "h_fraction"), ({"margin": -0.1}, "margin"),
+                         ({"min_w_px": np.nan}, "min_w_px")]:
+        with pytest.raises(ValueError, match=name):
+            MaskPCABaseline(**kwargs)
+    with pytest.raises(ValueError, match="mask: is empty"):
+        mask_axes(np.zeros((3, 3), bool))
+    with pytest.raises(ValueError, match="no object masks"):
+        MaskPCABaseline().predict({"objects": []})
+
+
+def test_mask_pca_segments_when_there_are_no_masks():
+    """Without ground-truth masks (a real Cornell image), the rule runs on segment_objects' segments: here a
+    tiny-set scene whose objects are dropped still gets grasps, inside the image, one per segment."""
+    from course_lib.baselines import MaskPCABaseline
+    from course_lib.datasets import load
+
+    s = load("tiny")[10]
+    s = {**s, "objects": []}
+    out = MaskPCABaseline(h=6.0).predict(s)
+    H, W = s["rgb"].shape[:2]
+    assert out.ndim == 2 and out.shape[1] == 6 and len(out) >= 1
+    assert np.all((out[:, 0] >= 0) & (out[:, 0] < W) & (out[:, 1] >= 0) & (out[:, 1] < H))
+
+
+def test_mask_pca_checkpoint_round_trip(tmp_path):
+    import torch
+
+    from course_lib.baselines import MaskPCABaseline
+
+    b = MaskPCABaseline(h=7.5, margin=0.3)
+    back = MaskPCABaseline.from_checkpoint(b.save(tmp_path / "pca.pt"))
+    assert (back.h, back.margin, back.h_fraction) == (7.5, 0.3, 0.5)
+    frac = MaskPCABaseline.from_checkpoint(MaskPCABaseline(h=None, h_fraction=0.4).save(tmp_path / "f.pt"))
+    assert frac.h is None and frac.h_fraction == 0.4
+    with pytest.raises(ValueError, match="not a MaskPCABaseline"):
+        MaskPCABaseline.from_checkpoint(MaskCentreBaseline(8.0, 3.0).save(tmp_path / "centre.pt"))
+    torch.save({"kind": "MaskPCABaseline", "h": 1.0, "h_fraction": 0.5, "margin": -1.0, "min_w_px": 2.0},
+               tmp_path / "neg.pt")
+    with pytest.raises(ValueError, match="neg.pt: margin"):
+        MaskPCABaseline.from_checkpoint(tmp_path / "neg.pt")
+    assert MaskPCABaseline.from_samples([{"grasps": np.array([[0, 0, 10, 4, 0], [0, 0, 20, 6, 1]])}]).h == 5.0

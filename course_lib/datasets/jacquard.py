@@ -15,9 +15,16 @@ Jacquard's angle turns the other way from ours (docs/conventions.md: counter-clo
 screen), so ``theta = normalize_angle(-radians(theta_deg))``, as GG-CNN
 reads it.  Jacquard states no negatives, so samples have no ``neg_grasps``.
 
-Intrinsics: Jacquard publishes none, so ``JACQUARD_K`` assumes a 60 degree
-horizontal field of view, fx = fy = 512 / tan(30 deg) = 886.8 px, and the
-image centre (511.5, 511.5).  Treat it as approximate.
+Intrinsics: Jacquard's files hold no camera, and its paper gives none for
+the simulated (rendered) camera, so ``JACQUARD_K`` assumes a pinhole with a
+60 degree horizontal field of view, fx = fy = 512 / tan(30 deg) = 886.8 px,
+and the image centre (511.5, 511.5).  Treat it as approximate; every sample
+records it (``K``) and where it came from (``meta['K_source'] =
+'jacquard_assumed_60deg'``).  The perfect depth is taken as camera Z.
+
+A folder of scenes (a Jacquard download, ``<root>/<model_id>/<n>_<model_id>_*``)
+is a :class:`JacquardDataset`: every ``*_grasps.txt`` under the root with
+its ``_RGB.png`` beside it is a scene, in sorted order.
 """
 
 from __future__ import annotations
@@ -32,10 +39,12 @@ from course_lib import checks
 from course_lib.datasets import _fileio as _io
 from course_lib.grasp import as_grasps, normalize_angle
 
-__all__ = ["JACQUARD_K", "JACQUARD_SHAPE", "load_grasps", "save_grasps", "load_sample", "save_sample"]
+__all__ = ["JACQUARD_K", "JACQUARD_SHAPE", "K_SOURCE", "load_grasps", "save_grasps", "load_sample", "save_sample",
+           "find_scenes", "JacquardDataset"]
 
 JACQUARD_SHAPE = (1024, 1024)
 JACQUARD_K = _io.pinhole_K(1024, 1024, 60.0)
+K_SOURCE = "jacquard_assumed_60deg"  # meta['K_source'] of every Jacquard sample
 _DEPTHS = {"perfect": "_perfect_depth.tiff", "stereo": "_stereo_depth.tiff"}
 
 
@@ -146,6 +155,7 @@ def load_sample(prefix: os.PathLike | str, depth: str = "perfect") -> dict:
     meta = {"source": "jacquard", "depth_kind": depth, **_scene_meta(Path(prefix))}
     meta["paths"] = {k: str(paths[k]) for k in ("rgb", depth, "mask", "grasps")}
     meta["depth_missing"] = n_missing
+    meta["K_source"] = K_SOURCE
     sample = {
         "rgb": rgb,
         "depth": d,
@@ -193,3 +203,90 @@ def save_sample(prefix: os.PathLike | str, sample: dict, overwrite: bool = False
     save_grasps(out["grasps"], sample["grasps"], overwrite=True)
     _io.write_float_tiff(out[depth], d, overwrite=True)
     return out
+
+
+def find_scenes(root: os.PathLike | str) -> list[Path]:
+    """The scene prefixes under ``root`` (any depth): each ``<prefix>_grasps.txt`` with a ``<prefix>_RGB.png``.
+
+    Sorted by path.  FileNotFoundError when ``root`` is not a folder or holds
+    no scene.
+    """
+    root = Path(root)
+    if not root.is_dir():
+        raise FileNotFoundError(f"{root}: no such dataset directory")
+    found = []
+    for p in sorted(root.rglob("*_grasps.txt")):
+        prefix = Path(str(p)[: -len("_grasps.txt")])
+        if p.is_file() and Path(str(prefix) + "_RGB.png").is_file():
+            found.append(prefix)
+    if not found:
+        raise FileNotFoundError(f"{root}: no Jacquard scenes (<prefix>_grasps.txt beside <prefix>_RGB.png) under it")
+    return found
+
+
+class JacquardDataset:
+    """The Jacquard scenes of a folder, loaded on access (``load_sample``).
+
+    root: the folder (scenes found at any depth by ``find_scenes``).  split:
+    None for every scene, or a sequence of positions into the sorted scenes
+    (e.g. from ``splits.image_wise(len(ds))`` or
+    ``splits.object_wise(ds.object_ids())``).  depth: 'perfect' or 'stereo'.
+
+    ``prefixes`` lists the scenes of the split; ``ds[i]``, ``len(ds)`` and
+    iteration follow.  ``object_ids()`` gives each scene's ShapeNet model
+    id (the name after ``<n>_``, else the folder name), for object-wise folds.
+    A bad split raises ValueError naming it.
+
+    >>> import tempfile, pathlib
+    >>> root = pathlib.Path(tempfile.mkdtemp())
+    >>> s = {"rgb": np.zeros((8, 8, 3), np.uint8), "depth": np.ones((8, 8), np.float32), "grasps": [[4, 4, 3, 1, 0]]}
+    >>> for n in (0, 1):
+    ...     _ = save_sample(root / "abc" / f"{n}_abc", s)
+    >>> ds = JacquardDataset(root)
+    >>> len(ds), ds.object_ids(), ds[1]["meta"]["scene"]
+    (2, ['abc', 'abc'], 1)
+    """
+
+    def __init__(self, root: os.PathLike | str, split=None, depth: str = "perfect"):
+        checks.check_choice(depth, "depth", tuple(_DEPTHS))
+        self.root = Path(root)
+        self.depth = depth
+        self._all = find_scenes(self.root)
+        if split is None:
+            self.prefixes = list(self._all)
+        else:
+            arr = np.asarray(split)
+            if arr.ndim != 1 or (arr.size and not np.issubdtype(arr.dtype, np.integer)):
+                raise ValueError(f"split: expected a 1-D sequence of integer scene positions, got {arr.dtype} shape {arr.shape}")
+            bad = [int(i) for i in arr if not 0 <= int(i) < len(self._all)]
+            if bad:
+                raise ValueError(f"split: positions {bad[:10]} are not among the {len(self._all)} scenes under {self.root}")
+            if len(set(arr.tolist())) != len(arr):
+                raise ValueError("split: contains repeated positions")
+            self.prefixes = [self._all[int(i)] for i in sorted(arr.tolist())]
+        self.indices = list(range(len(self.prefixes)))
+
+    def __len__(self) -> int:
+        return len(self.prefixes)
+
+    def __getitem__(self, i) -> dict:
+        import operator
+
+        try:
+            pos = operator.index(i)
+        except TypeError:
+            raise TypeError(f"JacquardDataset indices must be integers, not {type(i).__name__}") from None
+        if not -len(self) <= pos < len(self):
+            raise IndexError(f"scene position {pos} out of range for {len(self)} scenes")
+        return load_sample(self.prefixes[pos], depth=self.depth)
+
+    def __iter__(self):
+        for pos in range(len(self)):
+            yield self[pos]
+
+    def object_ids(self) -> list[str]:
+        """The ShapeNet model id of each scene (``<n>_<model_id>``; else the scene's folder name)."""
+        return [_scene_meta(p).get("model_id", p.parent.name) for p in self.prefixes]
+
+    def __repr__(self) -> str:
+        return f"JacquardDataset({str(self.root)!r}, {len(self)} scenes, depth={self.depth!r})"
