@@ -99,7 +99,7 @@ def _render(seed, tilt):
     return render_scene(seed, families=["box", "book"], n_objects=1, tilt_deg=tilt)
 
 
-@pytest.mark.parametrize("seed", [0, 1, 5])
+@pytest.mark.parametrize("seed", [1, 5, 7])  # seeds whose one box or book has a positive grasp
 def test_render_scene_box_top_straight_down(seed):
     """render_scene, camera straight down (tilt 0), one box or book: for its labelled grasps the
     approach is the camera's +Z axis within 5 deg (away from the camera, into the table: the

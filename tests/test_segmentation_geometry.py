@@ -1,12 +1,13 @@
 """Tests for course_lib.segmentation.geometry: backproject and surface_normals."""
 
+import cv2
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from course_lib.datasets.synthetic import render_scene
-from course_lib.segmentation.geometry import backproject, surface_normals
+from course_lib.segmentation.geometry import away_from_depth_edges, backproject, jump_gate_m, surface_normals
 
 
 def _K(fx=10.0, fy=20.0, cx=5.0, cy=4.0):
@@ -106,56 +107,59 @@ def test_backproject_bad_input_names_the_argument(depth, K, name):
 
 @settings(max_examples=25, deadline=None)
 @given(tilt=st.floats(0, 40), azimuth=st.floats(0, 2 * np.pi), dist=st.floats(0.3, 1.5),
-       smooth=st.integers(0, 3))
+       smooth=st.integers(0, 5))
 def test_normals_of_a_tilted_plane(tilt, azimuth, dist, smooth):
-    """Every interior normal of an exact plane, tilted up to 40 deg from facing the camera, is the
-    plane's own normal within 1 deg, and points toward the camera (n . P < 0)."""
+    """Every normal of an exact plane, tilted up to 40 deg from facing the camera, the border included
+    (the window fit needs no neighbour beyond it), is the plane's own normal within 1 deg, unit length,
+    and points toward the camera (n . P < 0)."""
     t, a = np.radians(tilt), azimuth
     normal = np.array([np.sin(t) * np.cos(a), np.sin(t) * np.sin(a), -np.cos(t)])  # faces the camera
     K = _K(120.0, 120.0, 20.0, 15.0)
     depth = _plane_depth(normal, dist, K, (31, 41))
     n = surface_normals(depth, K, smooth_px=smooth, max_jump_m=0.05)
-    step = max(smooth, 1)
-    inner = n[step:-step, step:-step]
-    assert np.all(np.isfinite(inner))
-    assert np.max(_angle_deg(inner, normal)) < 1.0
-    np.testing.assert_allclose(np.linalg.norm(inner, axis=-1), 1.0, atol=1e-5)
-    P = backproject(depth, K)[step:-step, step:-step]
-    assert np.all(np.sum(inner * P, axis=-1) < 0)
-    # the border, where a central difference has no neighbour, has no normal
-    assert np.all(np.isnan(n[:step])) and np.all(np.isnan(n[:, -step:]))
+    assert np.all(np.isfinite(n))
+    assert np.max(_angle_deg(n, normal)) < 1.0
+    np.testing.assert_allclose(np.linalg.norm(n, axis=-1), 1.0, atol=1e-5)
+    P = backproject(depth, K)
+    assert np.all(np.sum(n * P, axis=-1) < 0)
 
 
-def test_normals_nan_at_holes_and_not_beyond():
-    """A hole (depth 0) in a wall facing the camera: NaN on the hole and within smooth_px (the
-    central-difference span) of it, (0, 0, -1) everywhere else off the border."""
+def test_normals_fill_holes_from_their_neighbours():
+    """A hole (depth 0) in a wall facing the camera: with the default fill every pixel, the hole's too,
+    is (0, 0, -1); with fill_px=0 the hole alone has no normal (the fits beside it use the readings
+    they have: issue 10, the old central differences lost 2 px around every hole)."""
     K = _K(100.0, 100.0, 20.0, 20.0)
     depth = np.full((41, 41), 0.5, np.float32)
     depth[18:23, 18:23] = 0.0
     n = surface_normals(depth, K, smooth_px=2)
-    near = np.zeros((41, 41), bool)
-    near[16:25, 18:23] = near[18:23, 16:25] = True  # the hole and 2 px across its edges, along the axes
-    assert np.all(np.isnan(n[near]))
-    ok = ~near
-    ok[:2], ok[-2:], ok[:, :2], ok[:, -2:] = False, False, False, False
-    assert np.all(np.isfinite(n[ok]))
-    np.testing.assert_allclose(n[ok], np.broadcast_to([0.0, 0.0, -1.0], n[ok].shape), atol=1e-6)
+    np.testing.assert_allclose(n.reshape(-1, 3), np.broadcast_to([0.0, 0.0, -1.0], (41 * 41, 3)), atol=1e-6)
+    bare = surface_normals(depth, K, smooth_px=2, fill_px=0)
+    hole = depth == 0
+    assert np.all(np.isnan(bare[hole])) and np.all(np.isfinite(bare[~hole]))
+    # a hole wider than twice fill_px keeps its middle unknown
+    depth[10:31, 10:31] = 0.0
+    n = surface_normals(depth, K, smooth_px=2, fill_px=4)
+    assert np.all(np.isnan(n[17:24, 17:24])) and np.all(np.isfinite(n[depth > 0]))
 
 
-def test_normals_nan_across_a_depth_step_unless_allowed():
-    """A 5 cm step between two walls: the pixels whose neighbour (2 px away) is across the step have
-    no normal at max_jump_m = 1 cm; with max_jump_m = 10 cm the step counts as one surface, and its
-    normals there tilt (they are no longer (0, 0, -1))."""
+def test_normals_each_side_of_a_depth_step_keep_their_own_surface():
+    """A 5 cm step between two walls facing the camera: at max_jump_m = 1 cm each pixel's window uses
+    only its own side, so every normal, right at the step too, is (0, 0, -1) within 0.5 deg; with
+    max_jump_m = 10 cm the step counts as one surface and the normals at it tilt (> 10 deg)."""
     K = _K(100.0, 100.0, 20.0, 10.0)
     depth = np.full((21, 41), 0.50, np.float32)
     depth[:, 20:] = 0.55
     n = surface_normals(depth, K, smooth_px=2, max_jump_m=0.01)
-    rows = slice(2, -2)
-    assert np.all(np.isnan(n[rows, 18:22]))
-    assert np.all(np.isfinite(n[rows, 2:18])) and np.all(np.isfinite(n[rows, 22:-2]))
+    assert np.all(np.isfinite(n))
+    assert np.max(_angle_deg(n, np.array([0.0, 0.0, -1.0]))) < 0.5
     wide = surface_normals(depth, K, smooth_px=2, max_jump_m=0.10)
-    assert np.all(np.isfinite(wide[rows, 18:22]))
-    assert np.all(_angle_deg(wide[rows, 19], np.array([0.0, 0.0, -1.0])) > 10)
+    assert np.all(_angle_deg(wide[2:-2, 19], np.array([0.0, 0.0, -1.0])) > 10)
+
+
+def test_jump_gate_grows_with_z_squared_beyond_a_metre():
+    """The same-surface gate: max_jump_m up to 1 m, then max_jump_m Z^2 (1 cm at 0.5 m, 4 cm at 2 m)."""
+    np.testing.assert_allclose(jump_gate_m(np.array([0.5, 1.0, 2.0], np.float32), 0.01), [0.01, 0.01, 0.04],
+                               rtol=1e-6)
 
 
 def test_normals_of_render_scene_table_match_its_plane():
@@ -185,3 +189,95 @@ def test_normals_bad_arguments():
         surface_normals(depth, K, max_jump_m=0.0)
     with pytest.raises(ValueError, match="depth"):
         surface_normals(depth[None], K)
+
+
+# --------------------------------------------------------------------------
+# normals on object interiors (issue 10: >= 90 % of object pixels more than 3 px from a depth edge)
+
+
+def _coverage(normals, masks, depth_true):
+    """Pooled fraction of the masks' interior pixels (away_from_depth_edges) with a finite normal."""
+    hit = total = 0
+    for m in masks:
+        inner = away_from_depth_edges(m, depth_true)
+        hit += int(np.isfinite(normals[inner][:, 0]).sum())
+        total += int(inner.sum())
+    return hit / max(total, 1), total
+
+
+def test_normals_cover_synthetic_object_interiors():
+    """render_scene's noisy depth, 12 scenes of small objects: >= 90 % of the object pixels more than 3 px
+    from a depth edge have a normal, pooled, and >= 80 % on every object with 20 such pixels or more.
+    The old central differences had NaN on most of a small, shiny object (1 % on the worst one)."""
+    hit = total = 0
+    worst = 1.0
+    for seed in range(12):
+        s = render_scene(seed)
+        n = surface_normals(s["depth"], s["K"])
+        for o in s["objects"]:
+            frac, count = _coverage(n, [o["mask"]], s["depth_true"])
+            hit, total = hit + frac * count, total + count
+            if count >= 20:
+                worst = min(worst, frac)
+    assert total > 1000
+    assert hit / total >= 0.90
+    assert worst >= 0.80
+
+
+def _jacquard_like(seed, shape=(384, 384)):
+    """A Jacquard-like view: one larger object (an elliptic dome 14 x 10 cm, 6 cm tall, on a box 20 x 6 cm,
+    3 cm tall) on a plane 0.8 m away tilted 15 deg, seen through Jacquard's 60 deg field of view; depth as a
+    stereo / structured-light sensor gives it: disparity quantised to 1/8 px (f b = 332.6 px x 7.5 cm),
+    spatially correlated noise (sigma 1.5 mm Z^2, blurred over ~3 px), a shadow band 5 px wide left of the
+    object's edges, and blobs of missing readings on ~10 % of the object.  Returns (depth, depth_true, K,
+    mask)."""
+    rng = np.random.default_rng(seed)
+    h, w = shape
+    f = 0.5 * w / np.tan(np.radians(30.0))
+    K = _K(f, f, (w - 1) / 2, (h - 1) / 2)
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+    ru, rv = (u - K[0, 2]) / f, (v - K[1, 2]) / f
+    t = np.radians(15.0)
+    normal = np.array([0.0, np.sin(t), -np.cos(t)])  # the table, facing the camera
+    dist = rng.uniform(0.7, 0.9)
+    z_table = dist / -(normal[0] * ru + normal[1] * rv + normal[2])
+    # the object, on the table around the principal ray: heights above the table by table-plane position
+    X, Y = ru * z_table, rv * z_table
+    e1 = np.array([1.0, 0.0, 0.0])
+    e2 = np.cross(normal, e1)
+    c = -dist * normal
+    p1 = (X - c[0]) * e1[0] + (Y - c[1]) * e1[1] + (z_table - c[2]) * e1[2]
+    p2 = (X - c[0]) * e2[0] + (Y - c[1]) * e2[1] + (z_table - c[2]) * e2[2]
+    dome = 0.06 * np.sqrt(np.clip(1 - (p1 / 0.07) ** 2 - (p2 / 0.05) ** 2, 0, None))
+    box = np.where((np.abs(p1) < 0.10) & (np.abs(p2 - 0.06) < 0.03), 0.03, 0.0)
+    height = np.maximum(dome, box)
+    # a point at height hgt above the table, on (nearly) the same ray: Z shrinks by hgt / cos(angle to normal)
+    z_true = (z_table - height / -(normal[0] * ru + normal[1] * rv + normal[2]) * 1.0).astype(np.float32)
+    mask = height > 0
+    fb = f * 0.075
+    noise = cv2.GaussianBlur(rng.normal(size=shape), (0, 0), 3.0)
+    noise /= noise.std()
+    z = z_true + 1.5e-3 * z_true ** 2 * noise
+    disp = np.round(fb / z * 8) / 8  # quantised disparity
+    depth = (fb / disp).astype(np.float32)
+    shadow = mask & ~np.roll(mask, 5, axis=1)  # the projector's shadow left of each raised edge
+    shadow = np.roll(shadow, -5, axis=1) & ~mask
+    blobs = cv2.GaussianBlur(rng.normal(size=shape), (0, 0), 4.0)
+    holes = mask & (blobs > np.quantile(blobs[mask], 0.9))
+    depth[shadow | holes] = 0.0
+    return depth, z_true, K, mask
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_normals_cover_a_jacquard_like_object(seed):
+    """The Jacquard-like view (quantised disparity, correlated noise, shadow and blob holes): >= 90 % of the
+    object's interior pixels get a normal, and their median error against the noise-free depth's normals
+    is under 10 deg (the dome's normals vary across its surface).  Fails on the old central differences."""
+    depth, z_true, K, mask = _jacquard_like(seed)
+    n = surface_normals(depth, K)
+    frac, count = _coverage(n, [mask], z_true)
+    assert count > 2000
+    assert frac >= 0.90, frac
+    ref = surface_normals(z_true, K)
+    inner = away_from_depth_edges(mask, z_true) & np.isfinite(n[..., 0]) & np.isfinite(ref[..., 0])
+    assert np.median(_angle_deg(n[inner], ref[inner])) < 10.0

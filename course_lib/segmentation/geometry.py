@@ -19,11 +19,12 @@ turned into 0.0, and counted, by the loaders of ``course_lib.datasets``.
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from course_lib.checks import check_depth, check_float, check_int, check_K
 
-__all__ = ["backproject", "surface_normals"]
+__all__ = ["backproject", "surface_normals", "jump_gate_m", "away_from_depth_edges"]
 
 # old private names, kept until the end of the house issue for code that imported them
 _check_depth = check_depth
@@ -75,102 +76,199 @@ def _shifted(a: np.ndarray, dy: int, dx: int, pad: int) -> np.ndarray:
     return a[pad + dy: pad + dy + h, pad + dx: pad + dx + w]
 
 
-def _smooth_points(P: np.ndarray, radius: int, max_jump_m: float) -> np.ndarray:
-    """Edge-aware box smoothing of a point map ((H, W, 3) float32, NaN missing).
+def jump_gate_m(z, max_jump_m: float) -> np.ndarray:
+    """The largest depth step (metres) that still counts as one surface at depth ``z`` (metres).
 
-    Each valid pixel becomes the mean point of the valid pixels of its
-    (2 radius + 1)^2 window whose depth is within ``max_jump_m`` of its own,
-    so neither holes nor the far side of a depth edge bleed in.  Averaging
-    points (rather than depths) keeps a plane's points on the plane even
-    where a window is cut short by a hole or the border, so the normals
-    there stay unbiased.  Missing pixels stay NaN.  The loop runs over the
-    window's offsets, each step vectorised over the whole image.
+    ``max_jump_m`` up to 1 m, then growing with Z^2 (``max_jump_m * Z^2 / 1 m^2``), as a
+    structured-light sensor's depth error and its disparity steps do (and as a pixel's
+    footprint on a slanted surface grows with Z): 1 cm at 0.5 m stays 1 cm, 2.1 cm at 1.45 m.
     """
-    if radius == 0:
-        return P.copy()
-    z = P[..., 2]
-    padded = np.pad(P, ((radius, radius), (radius, radius), (0, 0)), constant_values=np.nan)
-    padded_z = padded[..., 2].copy()  # NaN where missing: NaN never passes the depth test below
-    padded = np.nan_to_num(padded, nan=0.0)  # so that a rejected neighbour adds 0 * 0, not NaN
-    total = np.zeros(P.shape, np.float32)
-    count = np.zeros(z.shape, np.float32)
-    for dy in range(-radius, radius + 1):
-        for dx in range(-radius, radius + 1):
+    z = np.asarray(z, np.float32)
+    return np.float32(max_jump_m) * np.maximum(np.float32(1.0), z * z)
+
+
+def _window_sums(z: np.ndarray, radius: int, max_jump_m: float) -> list[np.ndarray]:
+    """The nine gated window sums of :func:`_fit_inverse_depth`, (H, W) float64 each:
+    (S1, Su, Sv, Suu, Suv, Svv, Sq, Suq, Svq), S the sum over the window's used readings
+    of 1, du, dv, du^2, du dv, dv^2, q, du q and dv q.
+
+    Two paths that give the same sums.  Where the window's readings are all within
+    the gate of the centre's (most pixels: no depth edge nearby), separable box
+    filters over the valid readings (``cv2.sepFilter2D``, zeros beyond the border).
+    Near an edge, a loop over the window's offsets on those pixels only, with the
+    gate applied per neighbour.
+    """
+    h, w = z.shape
+    valid = np.isfinite(z)
+    q = np.zeros(z.shape, np.float64)
+    q[valid] = 1.0 / z[valid]
+    v = valid.astype(np.float64)
+    off = np.arange(-radius, radius + 1, dtype=np.float64)
+    one = np.ones_like(off)
+
+    def sep(img, kx, ky):
+        return cv2.sepFilter2D(img, cv2.CV_64F, kx, ky, borderType=cv2.BORDER_CONSTANT)
+
+    sums = [sep(v, one, one), sep(v, off, one), sep(v, one, off), sep(v, off * off, one), sep(v, off, off),
+            sep(v, one, off * off), sep(q, one, one), sep(q, off, one), sep(q, one, off)]
+
+    # pixels whose window holds a reading beyond the gate: recompute those with the gate
+    size = (2 * radius + 1, 2 * radius + 1)
+    kernel = np.ones(size, np.uint8)
+    zf = np.where(valid, z, 0.0).astype(np.float32)
+    zmax = cv2.dilate(zf, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0.0)
+    zmin = cv2.erode(np.where(valid, z, 1e3).astype(np.float32), kernel, borderType=cv2.BORDER_CONSTANT,
+                     borderValue=1e3)
+    gate = jump_gate_m(zf, max_jump_m)
+    edge = valid & ((zmax - zf > gate) | (zf - zmin > gate))
+    ys, xs = np.nonzero(edge)
+    if len(ys):
+        wp = w + 2 * radius
+        zp = np.pad(np.where(valid, z, np.nan), radius, constant_values=np.nan).ravel()
+        qp = np.pad(q, radius).ravel()
+        dy, dx = (a.ravel() for a in np.mgrid[-radius:radius + 1, -radius:radius + 1])
+        moments = np.stack([np.ones(dx.shape), dx, dy, dx * dx, dx * dy, dy * dy]).astype(np.float64)  # (6, n_off)
+        base = (ys + radius) * wp + xs + radius
+        steps = dy * wp + dx
+        zc, gc = zf[ys, xs], gate[ys, xs]
+        for c0 in range(0, len(ys), 8192):  # chunks of pixels, so the (n_off, chunk) arrays stay small
+            c = slice(c0, c0 + 8192)
+            idx = base[c][None, :] + steps[:, None]
             with np.errstate(invalid="ignore"):
-                use = np.abs(_shifted(padded_z, dy, dx, radius) - z) <= max_jump_m  # False at a NaN
-            total += _shifted(padded, dy, dx, radius) * use[..., None]
-            count += use
-    out = np.full(P.shape, np.nan, np.float32)
-    ok = count > 0  # the centre pixel always counts itself when it is valid
-    out[ok] = total[ok] / count[ok][:, None]
-    return out
+                use = (np.abs(zp[idx] - zc[c]) <= gc[c]).astype(np.float64)  # False at a NaN
+            first = moments @ use
+            second = moments[:3] @ (use * qp[idx])
+            for k in range(6):
+                sums[k][ys[c], xs[c]] = first[k]
+            for k in range(3):
+                sums[6 + k][ys[c], xs[c]] = second[k]
+    return sums
 
 
-def surface_normals(depth, K, smooth_px: int = 3, max_jump_m: float = 0.01) -> np.ndarray:
+def _fit_inverse_depth(z: np.ndarray, radius: int, max_jump_m: float):
+    """Per pixel, the least-squares plane of the inverse depth q = 1/Z over its window.
+
+    A plane n . X + d = 0 seen through pixel rays r = ((u - cx)/fx, (v - cy)/fy, 1)
+    has q = 1/Z = -(n . r) / d: the inverse depth is *linear* in the pixel, and
+    q's error is the same everywhere for a structured-light sensor (it measures
+    disparity, proportional to q).  So each pixel with a reading fits
+    ``q = q0 + a du + b dv`` (du, dv pixel offsets) to the readings of its
+    (2 radius + 1)^2 window whose depth is within ``jump_gate_m`` of its own
+    (neither holes nor the far side of a depth edge count).  Returns (a, b, q0,
+    ok): ok False where the pixel has no reading or the window's readings do not
+    span two directions (fewer than 6, or spread less than half a pixel across).
+    """
+    s1, su, sv, suu, suv, svv, sq, suq, svq = _window_sums(z, radius, max_jump_m)
+    valid = np.isfinite(z)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        n = np.maximum(s1, 1.0)
+        cuu, cvv, cuv = suu - su * su / n, svv - sv * sv / n, suv - su * sv / n  # the centred scatter
+        cuq, cvq = suq - su * sq / n, svq - sv * sq / n
+        det = cuu * cvv - cuv * cuv
+        # the smaller eigenvalue of the scatter per point: the window's spread across its thinnest direction
+        tr = (cuu + cvv) / 2
+        low = (tr - np.sqrt(np.maximum(tr * tr - det, 0.0))) / n
+        ok = valid & (s1 >= 5.5) & (low >= 0.25)
+        safe = np.where(ok, det, 1.0)
+        a = np.where(ok, (cvv * cuq - cuv * cvq) / safe, 0.0)
+        b = np.where(ok, (cuu * cvq - cuv * cuq) / safe, 0.0)
+        q0 = np.where(ok, (sq - a * su - b * sv) / n, 0.0)
+    return a, b, q0, ok
+
+
+def surface_normals(depth, K, smooth_px: int = 5, max_jump_m: float = 0.01, fill_px: int = 10) -> np.ndarray:
     """Unit surface normals of a depth image, pointing back toward the camera.
 
     depth: (H, W) float metres, 0.0 missing (the rule of
     :func:`backproject`: NaN, inf, negative or over 10 m raise ValueError).
-    K: 3x3 intrinsics.  smooth_px: radius of the edge-aware box filter applied to the point map
-    first (0: none); each pixel's point becomes the mean point of the valid
-    pixels of its (2 smooth_px + 1)^2 window whose depth is within
-    ``max_jump_m`` of its own.  max_jump_m: the largest depth step (metres)
-    between a pixel and a neighbour that still counts as one surface; keep
-    it well above the depth noise (a few mm), or the filter rejects noise
-    as edges and smooths less.  The defaults give normals within about 2 deg (median)
-    on render_scene's noisy depth of a table 0.7 m away.
+    K: 3x3 intrinsics.  smooth_px: the radius (pixels) of the window a plane
+    is fitted over at each pixel, (2 smooth_px + 1)^2 (0 is taken as 1).
+    max_jump_m: the largest depth step between a pixel and a window
+    neighbour that still counts as one surface, up to 1 m away; beyond, it
+    grows with Z^2 like a structured-light sensor's error (``jump_gate_m``).
+    Keep it well above the depth noise.  fill_px: a pixel with no normal of
+    its own (no reading, or too few same-surface readings around it) takes
+    the normal of the nearest pixel that has one, if that is within
+    ``fill_px`` pixels (0: no filling).
 
-    Method: the depth is back-projected to a point map P and smoothed, and
-    the normal is the cross product of the central differences
-    ``P[v, u+s] - P[v, u-s]`` and ``P[v+s, u] - P[v-s, u]`` across the
-    window, s = max(smooth_px, 1) (a wider baseline than one pixel keeps
-    the depth noise from swamping the slope), normalised and flipped where
-    needed so that ``n . P < 0`` (it points from the surface back toward the
-    camera at the origin).
+    Method (GraspLab's; Lenz and Wang use normals but do not say how they
+    were computed): at each pixel with a reading, a least-squares plane of the
+    inverse depth 1/Z over the valid same-surface pixels of its window
+    (:func:`_fit_inverse_depth`: 1/Z is linear in the pixel on a plane, and a
+    structured-light sensor's error and disparity steps are even in 1/Z).
+    The fitted coefficients are the plane itself: ``1/Z = alpha (u - cx)/fx
+    + beta (v - cy)/fy + gamma`` means ``(alpha, beta, gamma) . X = 1``, so
+    the normal is ``-(alpha, beta, gamma)`` normalised (it has ``n . X < 0``:
+    it points from the surface back to the camera at the origin).  A fit over
+    a window, rather than a difference of two pixels, is defined wherever
+    enough of the window is read, so holes, disparity steps and the image
+    border cost only the pixels that no fit reaches; those are filled from
+    the nearest fitted pixel within ``fill_px``.
 
-    Returns (H, W, 3) float32, NaN where the normal is unknown: the depth
-    is missing there or at one of its four neighbours (s pixels away), a
-    neighbour lies across a depth step larger than ``max_jump_m``, or the
-    pixel is within s pixels of the image border.
+    Returns (H, W, 3) float32, NaN where the normal is unknown (no fitted
+    pixel within ``fill_px``).  Near a depth edge a pixel's window holds
+    only its own side, so the normal there is its own surface's.
 
     >>> K = np.array([[100.0, 0, 10], [0, 100.0, 10], [0, 0, 1]])
     >>> depth = np.full((21, 21), 0.5, np.float32)          # a wall facing the camera
+    >>> depth[8:13, 8:13] = 0.0                             # with a hole in it
     >>> n = surface_normals(depth, K)
     >>> (np.round(n[10, 10], 6) + 0.0).tolist()            # + 0.0 turns -0.0 into 0.0
     [0.0, 0.0, -1.0]
-    >>> bool(np.isnan(n[0, 0]).all())                      # the border has no normal
+    >>> bool(np.isfinite(n).all())                          # the hole and the border too
     True
     """
     z = check_depth(depth).copy()  # a copy: the missing readings become NaN below
     fx, fy, cx, cy = check_K(K)
     smooth_px = check_int(smooth_px, "smooth_px", low=0)
+    fill_px = check_int(fill_px, "fill_px", low=0)
     max_jump_m = check_float(max_jump_m, "max_jump_m")
     if not max_jump_m > 0:
         raise ValueError(f"max_jump_m: expected a positive number of metres, got {max_jump_m!r}")
     z[z == 0] = np.nan
+    a, b, q0, ok = _fit_inverse_depth(z, max(int(smooth_px), 1), max_jump_m)
     ru, rv = _rays(z.shape, fx, fy, cx, cy)
-    P = _smooth_points(_points(z, ru, rv), int(smooth_px), max_jump_m)
-    zs = P[..., 2]
-
-    step = max(int(smooth_px), 1)  # the central differences span the smoothing window
-    padded = np.pad(zs, step, constant_values=np.nan)
-    ok = np.isfinite(zs)
-    for dy, dx in ((0, step), (0, -step), (step, 0), (-step, 0)):
-        with np.errstate(invalid="ignore"):
-            ok &= np.abs(_shifted(padded, dy, dx, step) - zs) <= max_jump_m  # False for a NaN neighbour
-
-    du = np.full(P.shape, np.nan, np.float32)
-    dv = np.full(P.shape, np.nan, np.float32)
-    du[:, step:-step] = P[:, 2 * step:] - P[:, :-2 * step]
-    dv[step:-step, :] = P[2 * step:, :] - P[:-2 * step, :]
-    n = np.cross(du, dv)
+    alpha, beta = a * fx, b * fy  # per unit ray slope: du = fx d(ru)
+    gamma = q0 - alpha * ru - beta * rv
+    n = -np.stack([alpha, beta, gamma], axis=-1)
     length = np.linalg.norm(n, axis=-1)
-    with np.errstate(invalid="ignore"):
-        ok &= length > 0  # False where n is NaN
-    n[~ok] = np.nan
-    n[ok] /= length[ok][:, None]
-    # orient toward the camera: n . P < 0 (P is where the surface is, seen from the origin)
-    away = np.zeros(ok.shape, bool)
-    away[ok] = np.sum(n[ok] * P[ok], axis=-1) > 0
-    n[away] *= -1
-    return n
+    ok &= length > 0
+    out = np.full(n.shape, np.nan, np.float32)
+    out[ok] = n[ok] / length[ok][:, None]
+    if fill_px and ok.any() and not ok.all():
+        dist, lab = cv2.distanceTransformWithLabels((~ok).astype(np.uint8), cv2.DIST_L2, 5,
+                                                     labelType=cv2.DIST_LABEL_PIXEL)
+        table = np.full((int(lab.max()) + 1, 3), np.nan, np.float32)  # lab numbers the fitted pixels
+        table[lab[ok]] = out[ok]
+        near = ~ok & (dist <= fill_px)
+        out[near] = table[lab[near]]
+    return out
+
+
+def away_from_depth_edges(mask, depth, edge_px: float = 3.0, max_jump_m: float = 0.01) -> np.ndarray:
+    """(H, W) bool: the pixels of ``mask`` more than ``edge_px`` pixels from a depth edge or the mask's border.
+
+    A depth edge is a pixel whose 4-neighbour in ``depth`` (metres, best the
+    noise-free depth) differs by more than ``jump_gate_m(Z, max_jump_m)``, or
+    a missing reading (0.0) of it.  The object interior on which the normals'
+    coverage is measured (issue 10: at least 90 % of it must get a normal).
+
+    >>> m = np.zeros((11, 11), bool); m[1:10, 1:10] = True
+    >>> int(away_from_depth_edges(m, np.full((11, 11), 0.5, np.float32)).sum())   # the 3 x 3 middle
+    9
+    """
+    mask = np.asarray(mask, bool)
+    z = check_depth(depth)
+    if mask.shape != z.shape:
+        raise ValueError(f"mask: expected shape {z.shape} to match depth, got {mask.shape}")
+    gate = jump_gate_m(z, check_float(max_jump_m, "max_jump_m"))
+    edge = z == 0
+    dx = np.abs(np.diff(z, axis=1)) > np.minimum(gate[:, 1:], gate[:, :-1])
+    dy = np.abs(np.diff(z, axis=0)) > np.minimum(gate[1:], gate[:-1])
+    edge[:, 1:] |= dx
+    edge[:, :-1] |= dx
+    edge[1:] |= dy
+    edge[:-1] |= dy
+    keep = np.pad(mask & ~edge, 1)  # the image border counts as the mask's border
+    dist = cv2.distanceTransform(keep.astype(np.uint8), cv2.DIST_L2, 5)[1:-1, 1:-1]
+    return dist > check_float(edge_px, "edge_px")

@@ -106,7 +106,7 @@ def _region(grasp: np.ndarray, shape: tuple[int, int]) -> tuple[tuple[slice, sli
 
 
 def grasp_pose_3d(grasp, depth, K, plane=None, normals=None, *, pregrasp_m: float = 0.10,
-                  table_margin_m: float = 0.01, exclude_table: bool = True, smooth_px: int = 3) -> GraspPose:
+                  table_margin_m: float = 0.01, exclude_table: bool = True, smooth_px: int = 5) -> GraspPose:
     """The 3-D gripper pose of a grasp rectangle, from the depth under it (see the module docstring).
 
     grasp: (5,) ``[x, y, w, h, theta]`` in pixels and radians (docs/conventions.md
@@ -240,7 +240,7 @@ def _normals_around(z: np.ndarray, intr: tuple[float, float, float, float], box:
                     smooth_px: int) -> np.ndarray:
     """surface_normals of the crop ``box``, computed on the crop widened by enough pixels that they
     equal the whole image's there."""
-    pad = 2 * smooth_px + 1  # the smoothing window, then the central differences across it
+    pad = max(smooth_px, 1) + 10  # the fit window, then the fill radius (surface_normals' fill_px)
     H, W = z.shape
     v0, v1 = max(box[0].start - pad, 0), min(box[0].stop + pad, H)
     u0, u1 = max(box[1].start - pad, 0), min(box[1].stop + pad, W)
