@@ -180,14 +180,25 @@ def make_scene(seed, shape, *, families, n_objects, camera_height_m, tilt_deg, t
 
 
 def luminance_dn(scene: Scene, view: render.View) -> np.ndarray:
-    """(H, W) float32 linear luminance in digital numbers 0..255, noise-free, through the lens blur."""
+    """(H, W) float32 linear luminance in digital numbers 0..255, noise-free, through the lens blur.
+
+    What the event camera sees: linear, with neither the colour camera's
+    exposure offset and white balance nor its sRGB encoding (``render_view``).
+    """
     dn = render.shade(scene.objects, view, scene.K, scene.R, scene.table, scene.lighting, "lum", scene.exposure)
     dn = sensor.lens_blur(dn)
     return np.minimum(dn, 255.0, out=dn)
 
 
 def depth_dropout(scene: Scene, owner, rng) -> np.ndarray:
-    """(H, W) bool: pixels of shiny or dark objects with no reading, in blobs."""
+    """(H, W) bool: pixels of shiny or dark objects with no depth reading, in blobs.
+
+    Object k loses about ``scene.depth_loss[k]`` of its pixels (drawn in
+    make_scene from its shiny flag and dark albedo): a smooth random field,
+    thresholded at that quantile, so the holes are blobs as on a Kinect's
+    glossy or black surfaces.  The weak-return, steepness and shadow holes of
+    the depth camera are ``sensor.sense_depth``'s.
+    """
     out = np.zeros(owner.shape, bool)
     lossy = {k: v for k, v in scene.depth_loss.items() if v > 0}
     if not lossy:
@@ -202,13 +213,28 @@ def depth_dropout(scene: Scene, owner, rng) -> np.ndarray:
 
 
 def render_view(scene: Scene, C, rng, view: render.View | None = None) -> dict:
-    """The full render of the scene from camera centre C: rgb, depth, masks and labels."""
+    """The full render of the scene from camera centre C: rgb, depth, masks and labels.
+
+    rgb: the linear colour (``render.shade`` x gain x vignetting, lens
+    blur) developed by the colour camera, ``sensor.develop``: the scene's
+    exposure offset and white balance (``sensor.camera_response(seed)``),
+    shot and read noise, sRGB encoding, 8 bits.  depth: ``depth_true`` read
+    by the structured-light camera, ``sensor.sense_depth``, with each
+    surface's albedo (the mean luminance of its texture) for the weak-return
+    holes and ``depth_dropout``'s blobs.  The noise comes from ``rng`` in a
+    fixed order (colour, then depth).
+    """
     if view is None:
         view = render.cast(scene.objects, scene.K, scene.R, C, scene.rays)
     dn = render.shade(scene.objects, view, scene.K, scene.R, scene.table, scene.lighting, "rgb", scene.exposure)
-    rgb = sensor.expose(sensor.lens_blur(dn), scene.read_noise_dn, rng)
+    rgb = sensor.develop(sensor.lens_blur(dn), sensor.camera_response(scene.seed), scene.read_noise_dn, rng)
     depth_true = view.depth
-    depth = sensor.sense_depth(depth_true, depth_dropout(scene, view.owner, rng), rng)
+    albedo = np.zeros(max([ob.id for ob in scene.objects], default=0) + 1, np.float32)
+    albedo[0] = float(np.mean(scene.table.lum))
+    for ob in scene.objects:
+        albedo[ob.id] = float(np.mean(ob.texture.lum))
+    depth = sensor.sense_depth(depth_true, scene.K, rng, albedo=albedo[view.owner],
+                               dropout=depth_dropout(scene, view.owner, rng))
     grasps, keep = project_grasps(scene.positives, scene.K, scene.R, C, scene.jaw_m, view.owner)
     negs, nkeep = project_grasps(scene.negatives, scene.K, scene.R, C, scene.jaw_m, view.owner)
     return dict(rgb=rgb, depth=depth, depth_true=depth_true, grasps=grasps, grasp_index=keep, neg_grasps=negs,
