@@ -20,6 +20,9 @@ MAX_THREADS = 1024
 
 DETECTORS = {
     "mask_centre": "one grasp at each object mask's centre, the train split's mean size, angle 0",
+    "mask_pca": "one grasp at each object mask's centroid closing along its minor axis, as wide as the mask "
+                "there plus a fifth, the train split's mean jaw size (masks from segment_objects where a sample "
+                "has none)",
     "lenz": "Lenz's SSAE sliding-window detector (cascade search), from --checkpoint "
             "(default data/checkpoints/lenz.pt, made by 'train lenz')",
 }
@@ -117,11 +120,13 @@ def _check_writable(path: Path, overwrite: bool) -> None:
 # ----------------------------------------------------------------------------- commands
 def _cmd_data(args: argparse.Namespace) -> int:
     from course_lib.datasets import synthetic
+    from course_lib.datasets.synthetic.builder import SIZE_SEEDS
 
     out = Path(args.out)
     target = out / args.size if isinstance(args.size, str) else out
     synthetic.check_build(target, args.size, seed=args.seed, overwrite=args.overwrite, sequences=args.sequences)
-    print(f"building the {str(args.size)!r} synthetic set into {target} (seed {args.seed})")
+    seed = args.seed if args.seed is not None else SIZE_SEEDS.get(args.size, 0) if isinstance(args.size, str) else 0
+    print(f"building the {str(args.size)!r} synthetic set into {target} (seed {seed})")
     synthetic.build(target, args.size, seed=args.seed, overwrite=args.overwrite, progress=not args.no_progress,
                     sequences=args.sequences)
     print(f"done: {target}")
@@ -136,6 +141,12 @@ def _make_detector(name: str, checkpoint, train_samples):
         if checkpoint:
             return MaskCentreBaseline.from_checkpoint(checkpoint)
         return MaskCentreBaseline.from_samples(train_samples)
+    if name == "mask_pca":
+        from course_lib.baselines import MaskPCABaseline
+
+        if checkpoint:
+            return MaskPCABaseline.from_checkpoint(checkpoint)
+        return MaskPCABaseline.from_samples(train_samples)
     if name == "lenz":
         from course_lib.lenz.detector import DEFAULT_CHECKPOINT, LenzDetector
 
@@ -235,24 +246,199 @@ def _evaluation_split(args: argparse.Namespace, ds):
     return train, chosen, how, why
 
 
+#: the named synthetic sets that report the fresh-seed test set beside their split by default (--fresh auto)
+FRESH_BY_DEFAULT = ("small", "full")
+
+
+def _with_positives(samples: list) -> tuple[list, int]:
+    """The samples with at least one positive grasp (none can be scored right without one), and how many were not."""
+    keep = [s for s in samples if len(s["grasps"])]
+    return keep, len(samples) - len(keep)
+
+
+def _predict_all(detector, samples: list, what: str, progress: bool) -> list:
+    from tqdm.auto import tqdm
+
+    return [detector.predict(s) for s in tqdm(samples, desc=what, disable=not progress or len(samples) < 2,
+                                              leave=False)]
+
+
+def _accuracies(args: argparse.Namespace, preds: list, samples: list) -> list[dict]:
+    from course_lib import metrics
+
+    return [metrics.evaluate(preds, samples, top_k=args.top_k, iou_thr=t, criterion=args.criterion) for t in args.iou]
+
+
+def _report_rows(args: argparse.Namespace, rows: list[tuple[str, str, list[dict]]]) -> None:
+    """One line per (set, model): the scenes and the top-k accuracy at each --iou threshold."""
+    kind = "IoU" if args.criterion == "jaccard" else "overlap"
+    head = "".join(f"  {kind} > {t:.2f}" for t in args.iou)
+    print(f"top-{args.top_k} accuracy ({args.criterion}, angle < 30 deg), scenes with a positive grasp only:")
+    print(f"  {'set':<34} {'model':<12} {'scenes':>6}{head}")
+    for where, model, results in rows:
+        cells = "".join(f"  {r['accuracy']:>{len(kind) + 7}.3f}" for r in results)
+        print(f"  {where:<34} {model:<12} {results[0]['n_images']:>6}{cells}")
+
+
+def _baseline_for(args: argparse.Namespace, train_samples: list):
+    """The --baseline detector fitted on ``train_samples`` (None for --baseline none or when it is --model)."""
+    if args.baseline == "none" or args.baseline == args.model:
+        return None
+    return _make_detector(args.baseline, None, train_samples)
+
+
+def _fresh_test_set(args: argparse.Namespace):
+    """The fresh-seed test set (``datasets.ensure('test', progress=True)``), or None when --fresh leaves it out."""
+    from course_lib import datasets
+
+    name = args.data if args.data is not None else __import__("os").environ.get("COURSE_DATA", "tiny")
+    wanted = args.fresh == "on" or (args.fresh == "auto" and name in FRESH_BY_DEFAULT)
+    if not wanted or name == "test":
+        return None
+    ensure = getattr(datasets, "ensure", None)
+    if ensure is None:
+        raise ValueError("--fresh: this course_lib has no datasets.ensure('test') to build the fresh-seed test set; "
+                         "pass --fresh off")
+    return ensure("test", progress=not args.no_progress)
+
+
+def _set_seed(ds) -> str:
+    """'seed N' of a GraspLab build's manifest (the seed its scenes are drawn from), or '' when unknown."""
+    import json
+
+    root = getattr(ds, "root", None)
+    try:
+        doc = json.loads((Path(root) / "manifest.json").read_text(encoding="utf-8")) if root is not None else {}
+    except (OSError, ValueError):
+        return ""
+    return f"seed {doc['seed']}" if isinstance(doc, dict) and "seed" in doc else ""
+
+
 def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from course_lib import datasets
+    from course_lib.datasets import folders
+
+    if args.data is not None and args.data not in datasets.known_names() and args.data != "test":
+        layout = folders.detect_layout(args.data)
+        if layout != "grasplab":
+            return _evaluate_folder(args, layout)
+    return _evaluate_synthetic(args)
+
+
+def _evaluate_synthetic(args: argparse.Namespace) -> int:
     from course_lib import datasets, metrics
 
+    fresh = _fresh_test_set(args)  # built (if missing) before the long part, so a failure comes first
     ds = datasets.load(args.data)
     train, chosen, how, why = _evaluation_split(args, ds)
-    detector = _make_detector(args.model, args.checkpoint, [ds[int(i)] for i in train])
+    train_samples = [ds[int(i)] for i in train]
+    detector = _make_detector(args.model, args.checkpoint, train_samples)
+    baseline = _baseline_for(args, train_samples)
     print(f"evaluating {args.model!r} on {args.data or '$COURSE_DATA'}: {len(chosen)} images, {args.split} split "
           f"of {len(ds)} ({how}, {args.ratio:.0%} train, seed {args.seed})")
     print(f"why this split: {why}")
     trained = getattr(detector, "info", {}).get("seed")
-    if trained is not None and trained != args.seed and args.split == "test":
-        print(f"note: the checkpoint was trained on the split of seed {trained}; with --seed {args.seed} "
-              "its test scenes may include scenes it was trained on")
-    samples = [ds[int(i)] for i in chosen]
-    preds = [detector.predict(s) for s in samples]
+    if trained is not None:
+        print(f"the checkpoint was trained with seed {trained}")
+        if trained != args.seed and args.split == "test":
+            print(f"note: the checkpoint was trained on the split of seed {trained}; with --seed {args.seed} "
+                  "its test scenes may include scenes it was trained on")
+    samples, n_without = _with_positives([ds[int(i)] for i in chosen])
+    if n_without:
+        print(f"{n_without} of the {len(chosen)} images have no positive grasp and are left out (as Cornell "
+              "evaluations do)")
+    if not samples:
+        raise ValueError(f"--data: no image of the {args.split} split has a positive grasp; nothing to score")
+    preds = _predict_all(detector, samples, args.model, not args.no_progress)
     result = metrics.evaluate(preds, samples, top_k=args.top_k, criterion=args.criterion)
     print(f"top-{args.top_k} accuracy ({args.criterion}): {result['accuracy']:.3f}  ({result['n_correct']}/{result['n_images']})")
     print(metrics.format_curve(result))
+    where = f"{args.split} split (seed {args.seed}) {_set_seed(ds)}".strip()
+    rows = [(where, args.model, _accuracies(args, preds, samples))]
+    if baseline is not None:
+        rows.append((where, args.baseline, _accuracies(args, _predict_all(baseline, samples, args.baseline, False), samples)))
+    if fresh is not None:
+        test, n_out = _with_positives(list(fresh))
+        if args.fresh_scenes is not None:
+            test = test[: args.fresh_scenes]
+        print(f"fresh-seed test set ({fresh.root}, {_set_seed(fresh) or 'seed unknown'}): {len(test)} scenes with a "
+              f"positive grasp scored ({n_out} without one left out); no training or validation set uses its seed")
+        if test:
+            name = f"fresh test set ({_set_seed(fresh) or 'test'})"
+            rows.append((name, args.model, _accuracies(args, _predict_all(detector, test, "fresh " + args.model,
+                                                                          not args.no_progress), test)))
+            if baseline is not None:
+                rows.append((name, args.baseline, _accuracies(args, _predict_all(baseline, test, args.baseline, False),
+                                                             test)))
+    _report_rows(args, rows)
+    return 0
+
+
+def _folder_positions(args: argparse.Namespace, ds, layout: str):
+    """(train positions, scored positions, a line saying which) for a folder: every image, or one fold's test side."""
+    import numpy as np
+
+    from course_lib.datasets import splits
+
+    n = len(ds)
+    if args.fold is None:
+        return np.arange(n), np.arange(n), (f"all {n} images (the detector was not trained on this folder; "
+                                            "--fold picks one of the --folds folds)")
+    if args.fold >= args.folds:
+        raise ValueError(f"--fold: {args.fold} is not one of the {args.folds} folds (0..{args.folds - 1})")
+    if args.fold_by == "object":
+        if not hasattr(ds, "object_ids"):
+            raise ValueError(f"--fold-by object: a {layout} folder has no object ids; use --fold-by image")
+        parts = splits.object_wise(ds.object_ids(), folds=args.folds, seed=args.seed)
+    else:
+        parts = splits.image_wise(n, folds=args.folds, seed=args.seed)
+    train, test = parts[args.fold]
+    return train, test, (f"fold {args.fold} of {args.folds} ({args.fold_by}-wise, seed {args.seed}): {len(test)} "
+                         f"test images; the baselines are fitted on the other {len(train)}")
+
+
+def _evaluate_folder(args: argparse.Namespace, layout: str) -> int:
+    import numpy as np
+
+    from course_lib.datasets import crop_resize, folders
+
+    _, ds = folders.open_folder(args.data, jacquard_depth=args.jacquard_depth)
+    train, chosen, which = _folder_positions(args, ds, layout)
+    detector = _make_detector(args.model, args.checkpoint, None) if args.model == "lenz" else None
+    shape, K_model, geo_from = crop_resize.model_geometry(detector)
+    to_model = lambda s: crop_resize.to_geometry(s, shape, depth_interp=args.depth_resize)  # noqa: E731
+    train_samples = None
+    if args.model != "lenz" or args.baseline not in ("none", "lenz"):
+        train_samples, _ = _with_positives([to_model(ds[int(i)]) for i in train])
+        if not train_samples:
+            raise ValueError(f"--data: no image of {args.data} has a positive grasp to fit the baseline on")
+    if detector is None:
+        detector = _make_detector(args.model, args.checkpoint, train_samples)
+    baseline = _baseline_for(args, train_samples)
+    print(f"evaluating {args.model!r} on the {layout} folder {args.data}: {len(ds)} images; scoring {which}")
+    samples, n_without = _with_positives([to_model(ds[int(i)]) for i in chosen])
+    if n_without:
+        print(f"{n_without} images have no positive grasp and are left out")
+    if not samples:
+        raise ValueError(f"--data: no scored image of {args.data} has a positive grasp")
+    m0 = samples[0]["meta"]
+    box, K0 = m0["crop_resize"], np.asarray(m0["crop_resize"]["K_before"])
+    print(f"each image is cropped to the model's aspect and resized to {shape[0]} x {shape[1]} ({geo_from} "
+          f"geometry, whose fx = {K_model[0, 0]:.1f} px); the first: box (x0, y0, w, h) = {tuple(box['box'])} of "
+          f"{box['from_shape'][0]} x {box['from_shape'][1]}, scale {box['scale'][0]:.4f} x {box['scale'][1]:.4f}")
+    print(f"K: {m0.get('K_source', 'unknown')} (fx {K0[0, 0]:.1f}, fy {K0[1, 1]:.1f}, cx {K0[0, 2]:.1f}, cy "
+          f"{K0[1, 2]:.1f}) -> after the resize fx {samples[0]['K'][0, 0]:.1f}, fy {samples[0]['K'][1, 1]:.1f}, "
+          f"cx {samples[0]['K'][0, 2]:.1f}, cy {samples[0]['K'][1, 2]:.1f}"
+          + (f"; depth from {m0['depth_source']}" if "depth_source" in m0 else ""))
+    dropped = sum(s["meta"]["crop_resize"]["grasps_dropped"] for s in samples)
+    if dropped:
+        print(f"{dropped} ground-truth grasps fall outside the crops and are not scored")
+    preds = _predict_all(detector, samples, args.model, not args.no_progress)
+    rows = [(f"{layout}: {which.split(':')[0].split(' (')[0]}", args.model, _accuracies(args, preds, samples))]
+    if baseline is not None:
+        rows.append((rows[0][0], args.baseline, _accuracies(args, _predict_all(baseline, samples, args.baseline, False),
+                                                           samples)))
+    _report_rows(args, rows)
     return 0
 
 
@@ -277,13 +463,15 @@ def _add_data(sub) -> None:
     p = sub.add_parser("data", help="build a synthetic dataset (tiny, small, full or a number of scenes)", description=(
         "Render a synthetic tabletop dataset in Cornell layout (pcdXXXXr.png, d.tiff, cpos/cneg, mask, meta), "
         "plus event sequences from the DVS emulator in the NeuroGrasp layout (events.txt, frames, timestamps, labels). "
-        "Sizes: tiny (32 scenes), small (about 1,000), full (8,753, the NeuroGrasp size), or a number. "
+        "Sizes: tiny (32 scenes), small (about 1,000), full (8,753, the NeuroGrasp size), test (240, the "
+        "fresh-seed test set) or a number. "
         "The build is resumable: run the same command again to finish an interrupted one."))
     p.add_argument("--size", default="small", type=_build_size,
-                   help="tiny, small, full, or a number of scenes (default: small)")
+                   help="tiny, small, full, test, or a number of scenes (default: small)")
     p.add_argument("--out", default="data/generated", help="parent folder; a named size goes into OUT/SIZE (default: data/generated)")
-    p.add_argument("--seed", type=_int_in(0, what="a seed"), default=0,
-                   help="base seed; scene i is drawn from it deterministically (default: 0)")
+    p.add_argument("--seed", type=_int_in(0, what="a seed"), default=None,
+                   help="base seed; scene i is drawn from it deterministically (default: 0; the test set always "
+                        "uses its reserved seed 7919)")
     p.add_argument("--sequences", type=_sequence_count, default=None, help=(
         "how many event sequences (NeuroGrasp layout, in OUT/SIZE/sequences) to emulate as well "
         "(default: tiny 8, small 100, full 1000, a number of scenes 0)"))
@@ -337,24 +525,69 @@ def _add_train(sub) -> None:
     q.set_defaults(func=_cmd_train_lenz)
 
 
+def _iou_list(text: str) -> tuple[float, ...]:
+    try:
+        vals = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated thresholds such as 0.25,0.35, got {text!r}") from None
+    if not vals or not all(0.0 <= v < 1.0 for v in vals):
+        raise argparse.ArgumentTypeError(f"expected thresholds in [0, 1), got {text!r}")
+    return vals
+
+
 def _add_evaluate(sub) -> None:
     p = sub.add_parser("evaluate", help="score a detector with the rectangle metric", description=(
         "Run a detector on a dataset and print top-k accuracy under the rectangle metric "
-        "(IoU > 25% and angle within 30 deg), with the table over IoU and angle thresholds.  It scores the "
-        "held-out (test) side of a seeded split by default and says which split it scored and why: "
-        "a fitted detector's score on its own training images would flatter it."))
+        "(IoU > 25% and angle within 30 deg), with the table over IoU and angle thresholds, then a table of "
+        "top-k accuracy at each --iou threshold (default 0.25 and 0.35, the outside checks' two) for the model "
+        "and, beside it, the --baseline rule (default mask_pca), counting only scenes with a positive grasp. "
+        "On a named synthetic set it scores the held-out (test) side of a seeded split by default and says "
+        "which split it scored and why (a fitted detector's score on its own training images would flatter it); "
+        "for small and full it also scores the fresh-seed test set (load('test'), built if missing, from a seed "
+        "no training or validation set uses) beside the split, and prints the seeds.  --data may instead be a "
+        "Cornell, Jacquard or NeuroGrasp-layout folder (detected by its file names): each image is cropped to "
+        "the model's aspect ratio and resized to its input geometry (the Lenz detector's: the synthetic "
+        "260 x 346, fx 300 px), the ground truth and K are mapped the same way, and the K and depth source "
+        "used are printed."))
     p.add_argument("--model", default="mask_centre", choices=sorted(DETECTORS), metavar="MODEL",
                    help="detector: " + "; ".join(f"{k}: {v}" for k, v in DETECTORS.items()) + " (default: mask_centre)")
     p.add_argument("--checkpoint", default=None, help="checkpoint path for learned detectors")
-    p.add_argument("--data", default=None, help="dataset name (tiny, small, full) or folder; default: $COURSE_DATA or tiny")
+    p.add_argument("--data", default=None, help=(
+        "a named set (tiny, small, full, test: the fresh-seed test set) or a folder: a GraspLab build, or a "
+        "Cornell (pcdXXXXr.png ...), Jacquard (<n>_<model>_RGB.png ...) or NeuroGrasp-layout (timestamps.txt) "
+        "folder; default: $COURSE_DATA or tiny"))
     p.add_argument("--split", choices=["test", "train", "all"], default="test", help=(
-        "which images to score: the test or train side of the split (image-wise; for lenz the object-wise "
-        "split train lenz uses; a fitted baseline is fitted on train), or all of them (default: test)"))
+        "named sets: which images to score: the test or train side of the split (image-wise; for lenz the "
+        "object-wise split train lenz uses; a fitted baseline is fitted on train), or all of them (default: test)"))
     p.add_argument("--ratio", type=_fraction, default=0.8, help="train fraction of the split (default: 0.8)")
-    p.add_argument("--seed", type=_int_in(0, what="a seed"), default=0, help="split seed (default: 0)")
+    p.add_argument("--seed", type=_int_in(0, what="a seed"), default=0, help="split and fold seed (default: 0)")
     p.add_argument("--top-k", type=_int_in(1, what="a number of predictions"), default=1,
                    help="an image counts correct if any of its top k predictions is (default: 1)")
     p.add_argument("--criterion", choices=["jaccard", "gt_overlap"], default="jaccard", help="overlap criterion (default: jaccard)")
+    p.add_argument("--iou", type=_iou_list, default=(0.25, 0.35), help=(
+        "comma-separated overlap thresholds of the summary table (default: 0.25,0.35)"))
+    p.add_argument("--baseline", choices=["mask_pca", "mask_centre", "none"], default="mask_pca", help=(
+        "the trivial rule scored beside the model on the same images, fitted on the same train side "
+        "(default: mask_pca; none: leave it out)"))
+    p.add_argument("--fresh", choices=["auto", "on", "off"], default="auto", help=(
+        "score the fresh-seed test set beside the split: auto (default) for small and full, not for tiny "
+        "(CI's set; building 200 scenes would dominate) or folders; on: always; off: never"))
+    p.add_argument("--fresh-scenes", type=_int_in(1, what="a number of scenes"), default=None,
+                   help="score only the first N fresh test scenes with a positive grasp (default: all)")
+    p.add_argument("--fold", type=_int_in(0, what="a fold number"), default=None, help=(
+        "folders: score the test side of this fold (0-based) of --folds, fitting baselines on the rest "
+        "(default: score every image; the detector was not trained on the folder)"))
+    p.add_argument("--folds", type=_int_in(2, what="a number of folds"), default=5,
+                   help="folders: the number of cross-validation folds (default: 5, the Cornell practice)")
+    p.add_argument("--fold-by", choices=["image", "object"], default="image", help=(
+        "folders: image-wise folds, or object-wise ones (no object on both sides; Cornell needs its z.txt, "
+        "Jacquard uses the model id)"))
+    p.add_argument("--jacquard-depth", choices=["perfect", "stereo"], default="perfect",
+                   help="Jacquard folders: the rendered (perfect) or the simulated stereo depth (default: perfect)")
+    p.add_argument("--depth-resize", choices=["masked", "nearest"], default="masked", help=(
+        "folders: how depth is resized: masked (average of the valid readings only, so missing 0s never blend) "
+        "or nearest (default: masked)"))
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_evaluate)
 
 

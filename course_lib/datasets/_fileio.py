@@ -405,8 +405,12 @@ def load_table(path: os.PathLike | str, ncols: int, dtype=np.float64, skip: int 
 
 # --------------------------------------------------------------------------- GraspLab builds
 
-BUILD_GENERATOR = "course_lib.datasets.synthetic"  # the "generator" a synthetic build writes into manifest.json
-_NAMED_SIZES = ("tiny", "small", "full")
+def __getattr__(name: str):
+    if name == "BUILD_GENERATOR":  # the "generator" a synthetic build writes into manifest.json (one source)
+        from course_lib.datasets.synthetic.manifest import GENERATOR
+
+        return GENERATOR
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def finish_command(root: os.PathLike | str, manifest: dict) -> str:
@@ -415,10 +419,12 @@ def finish_command(root: os.PathLike | str, manifest: dict) -> str:
     >>> finish_command("data/generated/small", {"size": "small", "n": 1000, "seed": 0, "sequences": []})
     'python -m course_lib data --size small --out data/generated --seed 0 --sequences 0'
     """
+    from course_lib.datasets.synthetic.builder import BUILD_SIZES  # lazily: the synthetic package costs ~120 ms
+
     root = Path(root)
     size, n, seed = manifest.get("size"), manifest.get("n"), manifest.get("seed", 0)
     seqs = manifest.get("sequences")
-    if size in _NAMED_SIZES and root.name == size:
+    if isinstance(size, str) and size in BUILD_SIZES and root.name == size:
         where = f"--size {size} --out {root.parent}"
     else:
         where = f"--size {n} --out {root}"
@@ -439,8 +445,10 @@ def build_manifest(root: os.PathLike | str, require_complete: bool = True) -> di
     path = Path(root) / "manifest.json"
     if not path.is_file():
         return None
+    from course_lib.datasets.synthetic.manifest import is_grasplab_manifest
+
     doc = read_json(path)
-    if doc.get("generator") != BUILD_GENERATOR:
+    if not is_grasplab_manifest(doc):
         return None
     if require_complete and doc.get("status") != "complete":
         raise ValueError(

@@ -27,7 +27,6 @@ from pathlib import Path
 __all__ = ["LAYOUTS", "detect_layout", "open_folder"]
 
 LAYOUTS = ("grasplab", "cornell", "jacquard", "neurograsp")
-_BUILD_GENERATOR = "course_lib.datasets.synthetic"
 
 
 def _is_build(root: Path) -> bool:
@@ -38,7 +37,9 @@ def _is_build(root: Path) -> bool:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except (ValueError, OSError):
         return False
-    return isinstance(doc, dict) and doc.get("generator") == _BUILD_GENERATOR
+    from course_lib.datasets.synthetic.manifest import is_grasplab_manifest
+
+    return is_grasplab_manifest(doc)
 
 
 def _sequence_dirs(root: Path) -> list[Path]:
