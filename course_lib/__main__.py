@@ -224,6 +224,11 @@ def _evaluation_split(args: argparse.Namespace, ds):
 
     from course_lib.datasets import splits
 
+    if args.data == "test":
+        every = np.arange(len(ds))
+        return every, every, "the fresh-seed test set, every scene", (
+            "no training or validation set uses the test set's seed, so every scene is unseen; a fitted baseline "
+            "takes its mean sizes from these scenes")
     if args.model == "lenz":
         # the split `train lenz` trained on: object-wise, by the same seed and ratio (validation on the train side)
         from course_lib.lenz.detector import split_scenes
@@ -329,7 +334,7 @@ def _evaluate_synthetic(args: argparse.Namespace) -> int:
     from course_lib import datasets, metrics
 
     fresh = _fresh_test_set(args)  # built (if missing) before the long part, so a failure comes first
-    ds = datasets.load(args.data)
+    ds = datasets.ensure("test", progress=not args.no_progress) if args.data == "test" else datasets.load(args.data)
     train, chosen, how, why = _evaluation_split(args, ds)
     train_samples = [ds[int(i)] for i in train]
     detector = _make_detector(args.model, args.checkpoint, train_samples)
