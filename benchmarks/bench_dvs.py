@@ -1,22 +1,28 @@
-"""DVS emulator: speed against a v2e-style peer and the issue's targets, and timestamp exactness.
+"""DVS emulator: speed against a re-implementation of v2e's EventEmulator, the issue's targets, timestamp exactness.
 
-Peers, measured in the same run:
+The peer is **a re-implementation of v2e's ``EventEmulator``**, not v2e
+itself: v2e (Hu, Liu, Delbruck, CVPRW 2021) cannot be installed here, so
+``benchmarks/v2e_reimpl.py`` re-implements its ``generate_events`` loop from
+v2e's source (torch on the CPU, float32, one full-frame pass per event
+iteration, shot noise per iteration, leak, low-pass, refractory period).
+Every figure beside it says "v2e re-impl".  Both run on one thread
+(``python -m benchmarks`` pins torch and numpy to one), on the same frames,
+with the same parameters.
 
-* ``V2EStyleEmulator`` (below): the same lin-log and threshold model as
-  ``course_lib.dvs.DVSEmulator``, vectorised in numpy the way v2e is (one
-  full-frame pass per event "iteration" k within each frame interval), and
-  stamping the k-th event of every pixel at the same instant
-  ``t0 + k * dt / K`` (K: the most events any pixel fires in the interval),
-  as v2e does (Hu, Liu, Delbruck, CVPRW 2021).  Written here from that
-  description; v2e itself (torch) is not imported.
-* the issue's targets: >= 20 M pixel-updates/s with noise off at 260 x 346
-  on one core, and 1 s of 1 kHz DAVIS346 frames with every noise source on
-  in <= 5 s.
+Modes, each timed as the best of a few runs:
 
-Frames come from ``synthetic.render_sequence`` (a camera sliding over a
-tabletop scene, 1 kHz); rendering is not timed.  The timestamp rows use
-per-pixel log-linear ramps with random slopes, directions and frame phases,
-whose threshold crossings are known in closed form: ``t_k = k C / |r|``.
+* **1 kHz**: ``synthetic.render_sequence`` frames at 1 kHz (a camera sliding
+  over a tabletop at 150 mm/s), 1 s (0.1 s with ``--quick``);
+* **30 Hz**: the same scene rendered at 30 Hz (video rate, no upsampling),
+  1 s (0.5 s quick): edges jump pixels between frames, so pixels fire
+  several events per interval;
+* each with v2e's **'clean'** and **'noisy'** parameter presets
+  (``DVSEmulator.from_preset``; the peer gets the same numbers).
+
+The issue asks for >= 3x the peer in every mode.  Rendering is not timed.
+Also: per-pixel event counts of the two with equal fixed thresholds
+(Pearson r), the issue's throughput targets, and timestamp errors on
+per-pixel log-linear ramps with closed-form crossings ``t_k = k C / |r|``.
 """
 
 from __future__ import annotations
@@ -24,53 +30,19 @@ from __future__ import annotations
 import numpy as np
 
 from benchmarks._harness import Row, best_time
-from course_lib.dvs import DVSEmulator, lin_log
+from benchmarks.v2e_reimpl import V2EReimplEmulator
+from course_lib.dvs import DVSEmulator
 from course_lib.eventtypes import empty_events
 
+PEER = "v2e re-impl (not v2e)"
 
-class V2EStyleEmulator:
-    """The v2e way of making events: counts per pixel per interval, the k-th at a shared instant.
 
-    Same model as DVSEmulator with noise off (lin-log at 20 DN, fixed
-    thresholds, memorised level moved by n thresholds), so both emit the
-    same number of events; only the timestamps and the vectorisation differ.
-    """
-
-    def __init__(self, pos_thres=0.2, neg_thres=0.2):
-        self.pos_thres, self.neg_thres = pos_thres, neg_thres
-        self.ref = None
-
-    def emulate(self, frames, t_us) -> np.ndarray:
-        chunks = []
-        start = 0
-        if self.ref is None:
-            self.ref = lin_log(frames[0]).ravel()
-            self.t_prev = int(t_us[0])
-            self.w = frames.shape[2]
-            start = 1
-        for i in range(start, len(frames)):
-            y = lin_log(frames[i]).ravel()
-            diff = y - self.ref
-            n_on = np.floor(np.maximum(diff, 0) / self.pos_thres).astype(np.int64)
-            n_off = np.floor(np.maximum(-diff, 0) / self.neg_thres).astype(np.int64)
-            self.ref += n_on * self.pos_thres - n_off * self.neg_thres
-            iters = int(max(n_on.max(), n_off.max()))
-            t0, dt = self.t_prev, int(t_us[i]) - self.t_prev
-            for k in range(1, iters + 1):  # one full-frame pass per iteration, as v2e does
-                t_k = t0 + (k * dt) // iters
-                on, off = np.flatnonzero(n_on >= k), np.flatnonzero(n_off >= k)
-                pix = np.concatenate([on, off])
-                pol = np.concatenate([np.ones(on.size, np.int8), -np.ones(off.size, np.int8)])
-                chunks.append((np.full(pix.size, t_k, np.int64), pix, pol))
-            self.t_prev = int(t_us[i])
-        n = sum(c[0].size for c in chunks)
-        ev = empty_events(n)
-        if n:
-            pix = np.concatenate([c[1] for c in chunks])
-            ev["t"], ev["x"], ev["y"] = np.concatenate([c[0] for c in chunks]), pix % self.w, pix // self.w
-            ev["p"] = np.concatenate([c[2] for c in chunks])
-            ev = ev[np.argsort(ev["t"], kind="stable")]
-        return ev
+def v2e_to_events(raw: np.ndarray) -> np.ndarray:
+    """The peer's (N, 4) float32 [t s, x, y, p] as ``EVENT_DTYPE``, t rounded to the microsecond, sorted."""
+    ev = empty_events(len(raw))
+    ev["t"] = np.rint(raw[:, 0].astype(np.float64) * 1e6).astype(np.int64)
+    ev["x"], ev["y"], ev["p"] = raw[:, 1], raw[:, 2], raw[:, 3]
+    return ev[np.argsort(ev["t"], kind="stable")]
 
 
 def _ramp_scene(n_pix=4096, n_frames=101, dt_us=1000, seed=0):
@@ -100,54 +72,60 @@ def _timestamp_error_us(ev, rate, c) -> float:
     return float(np.mean(np.abs(t - t_true)))
 
 
+def _counts(ev, shape) -> np.ndarray:
+    return np.bincount(ev["y"].astype(np.int64) * shape[1] + ev["x"], minlength=shape[0] * shape[1])
+
+
+def _speed_rows(frames, t, mode: str, repeat: int) -> list[Row]:
+    rows = []
+    for preset in ("clean", "noisy"):
+        params = DVSEmulator.from_preset(preset, seed=1).params
+        n_ours = len(DVSEmulator(**params).emulate(frames, t))
+        n_peer = len(V2EReimplEmulator.from_params(params, seed=1).emulate(frames, t))
+        s_ours = best_time(lambda: DVSEmulator(**params).emulate(frames, t), repeat=repeat)
+        s_peer = best_time(lambda: V2EReimplEmulator.from_params(params, seed=1).emulate(frames, t), repeat=repeat)
+        rows.append(Row(f"dvs {mode} {preset}: emulate", s_ours, "s", PEER, s_peer, higher_is_better=False,
+                        target=3.0, note=(f"{len(frames)} frames 260x346, v2e's '{preset}' preset in both; "
+                                          f"{n_ours} vs {n_peer} events; peer re-implements v2e's EventEmulator, "
+                                          "v2e itself cannot be installed here")))
+    return rows
+
+
 def run(quick: bool) -> list[Row]:
     from course_lib.datasets import synthetic as sy
 
     repeat = 1 if quick else 3
     duration = 0.1 if quick else 1.0
-    # 1 kHz, 260 x 346 float32 DN; 150 mm/s at ~0.5 m moves the image ~90 px/s
-    seq = sy.render_sequence(0, duration_s=duration, speed_mm_s=150.0)
+    seq = sy.render_sequence(0, duration_s=duration, speed_mm_s=150.0)  # 1 kHz, 260 x 346 float32 DN
     frames, t = seq["frames"], seq["t_us"]
+    seq30 = sy.render_sequence(0, duration_s=0.5 if quick else 1.0, rate_hz=30.0, speed_mm_s=150.0)
+    rows = _speed_rows(frames, t, "1 kHz", repeat) + _speed_rows(seq30["frames"], seq30["t_us"], "30 Hz", repeat)
+
+    # counts: equal fixed thresholds (sigma 0), noise off; the two lin-logs differ only below 20 DN
+    ours = DVSEmulator(sigma_thres=0.0).emulate(frames, t)
+    peer = v2e_to_events(V2EReimplEmulator(sigma_thres=0.0).emulate(frames, t))
+    r = float(np.corrcoef(_counts(ours, frames.shape[1:]), _counts(peer, frames.shape[1:]))[0, 1])
+    rows.append(Row("dvs per-pixel counts vs v2e re-impl (r)", r, "", "identical counts", 1.0,
+                    higher_is_better=True, note=f"1 kHz, C = 0.2 fixed, noise off; {len(ours)} vs {len(peer)} events"))
+
     px_updates = (len(frames) - 1) * frames[0].size
-
-    def ours_clean():
-        return DVSEmulator(sigma_thres=0.0).emulate(frames, t)
-
-    def v2e_style():
-        return V2EStyleEmulator().emulate(frames, t)
-
-    n_ours, n_v2e = len(ours_clean()), len(v2e_style())
-    s_ours, s_v2e = best_time(ours_clean, repeat=repeat), best_time(v2e_style, repeat=repeat)
-    note = f"{len(frames)} frames 260x346 render_sequence 1 kHz, noise off"
-    rows = [
-        Row("dvs pixel-updates/s (noise off)", px_updates / s_ours / 1e6, "M/s", "v2e-style numpy",
-            px_updates / s_v2e / 1e6, higher_is_better=True, note=note),
-        Row("dvs events/s (noise off)", n_ours / s_ours / 1e6, "M/s", "v2e-style numpy", n_v2e / s_v2e / 1e6,
-            higher_is_better=True, note=f"{n_ours} vs {n_v2e} events (same model, same counts)"),
-        Row("dvs pixel-updates/s vs target", px_updates / s_ours / 1e6, "M/s", "target 20M/s", 20.0,
-            higher_is_better=True, target=1.0, note="one core, noise off"),
-    ]
-
-    def ours_all_noise():
-        return DVSEmulator.from_preset("davis346", seed=1).emulate(frames, t)
-
-    n_noisy = len(ours_all_noise())
-    s_noisy = best_time(ours_all_noise, repeat=repeat) * (1.0 / duration)
-    rows.append(Row("dvs 1 s of 1 kHz DAVIS346, all noise", s_noisy, "s", "target 5 s", 5.0,
+    s_clean = best_time(lambda: DVSEmulator(sigma_thres=0.0).emulate(frames, t), repeat=repeat)
+    rows.append(Row("dvs pixel-updates/s vs target", px_updates / s_clean / 1e6, "M/s", "target 20M/s", 20.0,
+                    higher_is_better=True, target=1.0, note="one core, noise off, 1 kHz"))
+    n_noisy = len(DVSEmulator.from_preset("davis346", seed=1).emulate(frames, t))
+    s_noisy = best_time(lambda: DVSEmulator.from_preset("davis346", seed=1).emulate(frames, t), repeat=repeat)
+    rows.append(Row("dvs 1 s of 1 kHz DAVIS346, all noise", s_noisy / duration, "s", "target 5 s", 5.0,
                     higher_is_better=False, target=1.0,
                     note=("davis346 preset: mismatch, 300 Hz low-pass, leak, shot noise, 1 ms refractory; "
                           f"{n_noisy} events" + ("; quick: 0.1 s measured, x10" if quick else ""))))
 
-    ramp, t_ramp, rate = _ramp_scene()
     c = 0.2
-    err_ours = _timestamp_error_us(DVSEmulator(sigma_thres=0.0).emulate(ramp, t_ramp), rate, c)
-    err_v2e = _timestamp_error_us(V2EStyleEmulator().emulate(ramp, t_ramp), rate, c)
-    rows.append(Row("dvs timestamp error, 1 kHz ramps", err_ours, "us", "v2e-style shared instants", err_v2e,
-                    higher_is_better=False,
-                    note="mean |t - t_k| over all events, 64x64 pixels with random log slopes"))
-    ramp30, t30, rate30 = _ramp_scene(n_frames=4, dt_us=33_333, seed=1)
-    err_ours30 = _timestamp_error_us(DVSEmulator(sigma_thres=0.0).emulate(ramp30, t30), rate30, c)
-    err_v2e30 = _timestamp_error_us(V2EStyleEmulator().emulate(ramp30, t30), rate30, c)
-    rows.append(Row("dvs timestamp error, 30 Hz ramps", err_ours30, "us", "v2e-style shared instants", err_v2e30,
-                    higher_is_better=False, note="the same at a video frame rate (0.1 s)"))
+    for label, (ramp, t_ramp, rate) in (("1 kHz", _ramp_scene()), ("30 Hz", _ramp_scene(n_frames=4, dt_us=33_333,
+                                                                                         seed=1))):
+        err_ours = _timestamp_error_us(DVSEmulator(sigma_thres=0.0).emulate(ramp, t_ramp), rate, c)
+        err_peer = _timestamp_error_us(v2e_to_events(V2EReimplEmulator(sigma_thres=0.0).emulate(ramp, t_ramp)),
+                                       rate, c)
+        rows.append(Row(f"dvs timestamp error, {label} ramps", err_ours, "us", PEER + " shared instants", err_peer,
+                        higher_is_better=False,
+                        note="mean |t - t_k| over all events, 64x64 pixels with random log slopes, 0.1 s"))
     return rows

@@ -68,8 +68,13 @@ def lin_log(intensity, lin_log_dn: float = 20.0) -> np.ndarray:
     """
     lin_log_dn = _check_positive(lin_log_dn, "lin_log_dn")
     x = np.asarray(intensity, dtype=np.float64)
-    y = np.log(np.maximum(x, lin_log_dn))
-    y += np.minimum(x, lin_log_dn) / lin_log_dn - 1.0  # 0 above the joint, (I - L) / L below
+    if x.ndim == 0:
+        return np.log(np.maximum(x, lin_log_dn)) + (np.minimum(x, lin_log_dn) / lin_log_dn - 1.0)
+    y = np.maximum(x, lin_log_dn)
+    np.log(y, out=y)
+    below = np.flatnonzero(x.ravel() < lin_log_dn)  # the tangent's term, (I - L) / L; exactly 0 above the joint
+    if below.size:
+        y.ravel()[below] += x.ravel()[below] / lin_log_dn - 1.0
     return y
 
 
@@ -262,12 +267,25 @@ class DVSEmulator:
                 raise ValueError(f"frames: luminance must be >= 0 (minimum {lo})")
         return frames, t.astype(np.int64)
 
-    def _log_frame(self, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(lin_log response as a new float64 (H*W,) array, the flat intensity in DN)."""
+    def _log_frame(self, frame: np.ndarray, out: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(lin_log response as a float64 (H*W,) array, written to ``out`` if given; the flat intensity in DN).
+
+        The same values as ``lin_log(frame)`` (a table for uint8 frames), with
+        fewer full-frame passes: the tangent's term is added only below the joint.
+        """
         inten = frame.ravel()
+        if out is None:
+            out = np.empty(inten.size)
         if frame.dtype == np.uint8:
-            return self._lut[inten], inten
-        return lin_log(inten, self.lin_log_dn), inten
+            return np.take(self._lut, inten, out=out), inten
+        joint = self.lin_log_dn
+        out[...] = inten  # float64, as lin_log
+        below = np.flatnonzero(out <= joint)  # the tangent's term (exactly 0 at I = L)
+        np.maximum(out, joint, out=out)
+        np.log(out, out=out)
+        if below.size:
+            out[below] += inten[below].astype(np.float64) / joint - 1.0  # (I - L) / L
+        return out, inten
 
     def _initialise(self, frame: np.ndarray, t0: int) -> None:
         h, w = frame.shape
@@ -285,30 +303,49 @@ class DVSEmulator:
             self._leak_per_us = rate * self._pos_c * 1e-6  # downward drift of the memorised level
             self._d = rng.random(n) * self._pos_c  # a random start along each pixel's leak cycle
         self._last_event_t = np.full(n, np.iinfo(np.int64).min // 2, dtype=np.int64)
+        self._neg_c_negated = -self._neg_c
+        self._npix = n
+        self._delta, self._y_spare = np.empty(n), np.empty(n)  # work buffers of _interval
+        self._leak_of_dt, self._leak_dt = np.empty(n), None
+        self._fire_mask, self._fire_mask2 = np.empty(n, bool), np.empty(n, bool)
+        self._alpha_lut_dt = None  # the low-pass table of uint8 frames is for this dt
         self._t_last_frame = t0
         self._n_intervals = 0
 
     def _interval(self, frame: np.ndarray, t1: int):
-        """Advance the state to ``frame`` at ``t1``; return (t, pixel, p) of the interval's events."""
+        """Advance the state to ``frame`` at ``t1``; return (t, pixel, p) of the interval's events.
+
+        Written for speed with the arithmetic of the plain model (the same
+        operations in the same order, so the same bits): the full-frame
+        steps work in place on the state and on two reused buffers, and only
+        the pixels that fire are touched pixel by pixel.
+        """
         t0 = self._t_last_frame
         dt = t1 - t0
-        y_in, inten = self._log_frame(frame)
+        y = self._y
+        y1, inten = self._log_frame(frame, out=self._y_spare)  # becomes the state self._y
+        delta = self._delta  # reused buffer: (log signal - memorised level) change over the interval
         if self.cutoff_hz > 0:  # exact first-order step, bandwidth proportional to (I + 20)
-            f = (self.cutoff_hz / (FULL_SCALE_DN + LOWPASS_DARK_DN)) * (np.maximum(inten, 0.0) + LOWPASS_DARK_DN)
-            alpha = -np.expm1(f * (-2e-6 * math.pi * dt))
-            y1 = self._y + alpha * (y_in - self._y)
-        else:
-            y1 = y_in
-        delta = y1 - self._y  # the change of (log signal - memorised level) over the interval
+            alpha = self._lowpass_alpha(inten, dt)
+            np.subtract(y1, y, out=delta)
+            delta *= alpha
+            np.add(y, delta, out=y1)  # y1 = y + alpha * (y_in - y)
+        np.subtract(y1, y, out=delta)
         if self._leak_per_us is not None:
-            delta += self._leak_per_us * dt
-        d1 = self._d + delta
-        fire = np.flatnonzero((d1 >= self._pos_c) | (d1 <= -self._neg_c))
+            if self._leak_dt != dt:  # the leak of an interval of dt us (kept while dt repeats)
+                np.multiply(self._leak_per_us, dt, out=self._leak_of_dt)
+                self._leak_dt = dt
+            delta += self._leak_of_dt
+        d1 = self._d
+        d1 += delta  # in place: d1 = d + delta
+        fire = self._fire_mask
+        np.greater_equal(d1, self._pos_c, out=fire)
+        fire |= np.less_equal(d1, self._neg_c_negated, out=self._fire_mask2)
+        fire = np.flatnonzero(fire)
 
         t_sig, pix_sig, p_sig = self._crossings(fire, d1, delta, t0, dt)
         interval = self._n_intervals
-        self._y = y1
-        self._d = d1
+        self._y, self._y_spare = y1, y  # the two log-signal buffers swap roles
         self._t_last_frame = t1
         self._n_intervals += 1
 
@@ -322,10 +359,28 @@ class DVSEmulator:
         if t_all.size == 0:
             return t_all, pix_all, p_all
         if self.refractory_us > 0:
-            keep = self._refractory(t_all, pix_all)
+            keep = self._refractory(t_all, pix_all, t0, dt)
             t_all, pix_all, p_all = t_all[keep], pix_all[keep], p_all[keep]
-        order = np.lexsort((pix_all, t_all))  # stable: by t, then pixel (y, x), then firing order
+        order = _stable_order(t_all - t0, dt, pix_all, self._npix)  # by t, then pixel (y, x), then firing order
         return t_all[order], pix_all[order], p_all[order]
+
+    def _lowpass_alpha(self, inten: np.ndarray, dt: int) -> np.ndarray:
+        """``1 - exp(-2 pi f dt)`` per pixel, ``f = cutoff_hz * (I + 20) / (255 + 20)``, in ``inten``'s precision.
+
+        uint8 frames take it from a 256-entry table per dt (the same values).
+        """
+        scale = self.cutoff_hz / (FULL_SCALE_DN + LOWPASS_DARK_DN)
+        if inten.dtype == np.uint8:
+            if self._alpha_lut_dt != dt:
+                f = scale * (np.arange(256, dtype=np.float64) + LOWPASS_DARK_DN)
+                self._alpha_lut, self._alpha_lut_dt = -np.expm1(f * (-2e-6 * math.pi * dt)), dt
+            return self._alpha_lut[inten]
+        f = np.maximum(inten, 0.0)  # the dtype numpy gives max(I, 0.0) (float32 stays float32)
+        f += LOWPASS_DARK_DN
+        f *= scale
+        f *= -2e-6 * math.pi * dt
+        np.expm1(f, out=f)
+        return np.negative(f, out=f)
 
     def _crossings(self, fire: np.ndarray, d1: np.ndarray, delta: np.ndarray, t0: int, dt: int):
         """Every threshold crossing of the pixels ``fire``, each at its own time; updates ``d1``."""
@@ -342,12 +397,17 @@ class DVSEmulator:
         d0 = d_end - delta[fire]
         rate = np.maximum(np.abs(delta[fire]), 1e-200)
         total = int(n.sum())
-        owner = np.repeat(np.arange(fire.size), n)
-        k = np.arange(1, total + 1) - np.repeat(np.cumsum(n) - n, n)
-        frac = (k * c[owner] - sign[owner] * d0[owner]) / rate[owner]
+        pol = np.where(on, 1, -1).astype(np.int8)
+        if total == fire.size:  # one crossing per pixel (k = 1): no repeat needed
+            frac = (c - sign * d0) / rate
+        else:  # pixel i's crossings k = 1..n_i, side by side
+            owner = np.repeat(np.arange(fire.size), n)
+            k = np.arange(1, total + 1) - np.repeat(np.cumsum(n) - n, n)
+            frac = (k * c[owner] - (sign * d0)[owner]) / rate[owner]
+            fire, pol = fire[owner], pol[owner]
         tau = np.clip(frac * dt, 0.0, dt)
         t = t0 + np.floor(tau + 0.5).astype(np.int64)
-        return t, fire[owner], np.where(on, 1, -1).astype(np.int8)[owner]
+        return t, fire, pol
 
     def _shot_noise(self, inten: np.ndarray, t0: int, dt: int, interval: int):
         """Poisson ON/OFF noise of one interval, by thinning a uniform process at the dark rate."""
@@ -362,7 +422,7 @@ class DVSEmulator:
         t = t0 + np.floor(tau + 0.5).astype(np.int64)
         return t, pix[keep], np.where(u_pol[keep] < 0.5, 1, -1).astype(np.int8)
 
-    def _refractory(self, t: np.ndarray, pix: np.ndarray) -> np.ndarray:
+    def _refractory(self, t: np.ndarray, pix: np.ndarray, t0: int, dt: int) -> np.ndarray:
         """Which candidate events fire: in time order per pixel, each at least refractory_us after the last.
 
         Vectorised over pixels: each round fires the first eligible candidate
@@ -372,7 +432,7 @@ class DVSEmulator:
         """
         r = self.refractory_us
         last = self._last_event_t
-        order = np.lexsort((t, pix))  # by pixel, then time (stable: signal before noise)
+        order = _stable_order(pix, self._npix - 1, t - t0, dt + 1)  # by pixel, then time (stable: signal first)
         ts, ps = t[order], pix[order]
         keep_sorted = np.zeros(order.size, bool)
         act = np.arange(order.size)
@@ -405,6 +465,18 @@ class DVSEmulator:
 
 
 # ----------------------------------------------------------------------- helpers
+def _stable_order(major: np.ndarray, major_max: int, minor: np.ndarray, minor_size: int) -> np.ndarray:
+    """The stable sort order by (major, minor), both non-negative ints, minor < minor_size.
+
+    One argsort of the key major * minor_size + minor where it fits in int64
+    (it always does for frame intervals under ~35 min on the largest
+    sensor); else np.lexsort, which gives the same order.
+    """
+    if (major_max + 1) * minor_size < 2 ** 62:
+        return np.argsort(major * minor_size + minor, kind="stable")
+    return np.lexsort((minor, major))
+
+
 def _stream(seed: int, *key: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=key))
 
