@@ -282,6 +282,38 @@ def test_depth_cleaning_removes_a_four_sigma_spike():
     assert M2[0].all() and np.allclose(P2[0, 0][spike], 1.2)
 
 
+def test_depth_cleaning_makes_two_passes_as_lenz_code():
+    """Lenz's released code cleans depth outliers twice. A 24 x 24 rectangle (f = 1, samples on the pixel
+    grid) over a checkerboard of 0.69 / 0.71 m (287 of each), one far reading X = 3.0 m and one near
+    outlier Y = 0.80 m (10 sigma of the board):
+
+        pass 1, 576 entries: mean 0.704167, std 0.096352, 4 std = 0.3854;
+                |X - mean| = 2.2958 > 0.3854: masked;  |Y - mean| = 0.0958: kept (X's spread hides it);
+        pass 2, 575 entries: mean 0.700174, std 0.010825, 4 std = 0.0433;
+                |Y - mean| = 0.0998 > 0.0433: masked.
+        left: the board alone, mean 0.70, std 0.010 (nothing more beyond 4 std).
+
+    Today's single pass (outlier_passes=1) keeps Y."""
+    rgb = np.full((60, 80, 3), 90, np.uint8)
+    yy, xx = np.mgrid[:60, :80]
+    depth = np.where((yy + xx) % 2 == 0, 0.69, 0.71).astype(np.float32)
+    depth[25, 30] = 3.0     # (y + x) odd: replaces a 0.71
+    depth[30, 40] = 0.80    # (y + x) even: replaces a 0.69, so the board keeps 287 of each
+    ch, ok = lenz_channels(rgb, depth, K, normals=np.zeros((60, 80, 3)) + [0, 0, -1.0])
+    g = [[39.5, 29.5, 24.0, 24.0, 0.0]]   # column j samples x = 28 + j, row i samples y = 18 + i
+    x_far, y_near = (25 - 18, 30 - 28), (30 - 18, 40 - 28)
+    P, M = extract_patches(ch, g, size=24, valid=ok)
+    assert not M[0, 0][x_far] and not M[0, 0][y_near]
+    assert M[0, 0].sum() == 574 and not M[0, 4:, y_near[0], y_near[1]].any()  # normals masked with the depth
+    assert P[0, 0][y_near] == pytest.approx(0.70, abs=1e-5)   # filled with the board's mean
+    P1, M1 = extract_patches(ch, g, size=24, valid=ok, outlier_passes=1)
+    assert not M1[0, 0][x_far] and M1[0, 0][y_near] and M1[0, 0].sum() == 575
+    assert P1[0, 0][y_near] == pytest.approx(0.80, abs=1e-6)
+    for bad in (0, 1.5, True):
+        with pytest.raises(ValueError, match="^outlier_passes: "):
+            extract_patches(ch, g, size=24, valid=ok, outlier_passes=bad)
+
+
 @settings(max_examples=20, deadline=None)
 @given(theta=st.floats(-np.pi, np.pi), tilt=st.floats(0.1, 0.8), azimuth=st.floats(-np.pi, np.pi))
 def test_normals_turned_into_the_gripper_frame(theta, tilt, azimuth):

@@ -16,6 +16,7 @@ from course_lib.lenz.filters import filter_grid, first_layer_filters, modality_u
 from course_lib.lenz.scorer import GraspScorer, fine_tune, scorer_from_state, scorer_state
 from course_lib.lenz.ssae import (
     SIZES,
+    STRUCTURED_WEIGHT,
     SparseAutoencoder,
     pretrain_stack,
     smoothed_l1,
@@ -24,6 +25,10 @@ from course_lib.lenz.ssae import (
 )
 
 FEW = settings(max_examples=15, deadline=None)
+
+# Lenz's form on planted data (D = 96): the penalty is scaled by 1/D like every term, so the default
+# (chosen for D = 4032 patches) is about 10x stronger here; tests about other things use this weight
+PLANTED_WEIGHT = 0.03
 
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
@@ -89,9 +94,9 @@ def test_soft_max_within_its_bound(values, sharpness):
     assert top - 1e-9 <= m <= top + math.log(len(values)) / sharpness + 1e-9
 
 
-def test_spread_unit_pays_more_than_concentrated_unit():
-    """Two units with the same weights (six entries of 0.1, L1 mass 0.6):
-    unit A puts two in each of 3 modalities, unit B all six in modality 0.
+def test_weighted_l1_spread_unit_pays_more_than_concentrated_unit():
+    """GraspLab's own form (penalty='weighted_l1'). Two units with the same weights (six entries
+    of 0.1, L1 mass 0.6): unit A puts two in each of 3 modalities, unit B all six in modality 0.
     With eps = 0 and a sharp max (error <= log(8) / 1e5), each modality costs
     s_r * 0.1 with s_r = 1 (modality_weights), so A pays 0.3 and B pays 0.1."""
     groups = torch.tensor([0] * 8 + [1] * 8 + [2] * 8)
@@ -100,21 +105,21 @@ def test_spread_unit_pays_more_than_concentrated_unit():
     b = torch.zeros(24)
     b[:6] = 0.1
     assert float(a.abs().sum()) == pytest.approx(float(b.abs().sum()))
-    kw = dict(sharpness=1e5, eps=0.0, modality_weights=[1.0, 1.0, 1.0])
+    kw = dict(sharpness=1e5, eps=0.0, modality_weights=[1.0, 1.0, 1.0], penalty="weighted_l1")
     pa = float(structured_penalty(a[None], groups, **kw))
     pb = float(structured_penalty(b[None], groups, **kw))
     bound = 3 * math.log(8) / 1e5
     assert 0.3 <= pa <= 0.3 + bound
     assert 0.1 <= pb <= 0.1 + bound
     # the default s_r is the modality's size (8 here): the same ratio
-    pa8 = float(structured_penalty(a[None], groups, sharpness=1e5, eps=0.0))
-    pb8 = float(structured_penalty(b[None], groups, sharpness=1e5, eps=0.0))
+    pa8 = float(structured_penalty(a[None], groups, sharpness=1e5, eps=0.0, penalty="weighted_l1"))
+    pb8 = float(structured_penalty(b[None], groups, sharpness=1e5, eps=0.0, penalty="weighted_l1"))
     assert pa8 == pytest.approx(8 * pa) and pb8 == pytest.approx(8 * pb)
 
 
 @FEW
 @given(st.integers(0, 10_000))
-def test_structured_gradient_is_one_push_per_modality(seed):
+def test_weighted_l1_gradient_is_one_push_per_modality(seed):
     """The gradient of s_r * softmax_k g(W_jk) over modality r is s_r * softmax weights * g'(W):
     its absolute values sum to about s_r (1 here) per unit and modality, however many
     inputs the modality has, and the largest weight gets the most of it."""
@@ -122,12 +127,97 @@ def test_structured_gradient_is_one_push_per_modality(seed):
     groups = torch.from_numpy(np.repeat([0, 1, 2], [3, 10, 30]))
     w = rng.uniform(0.05, 0.5, size=(4, 43)) * rng.choice([-1, 1], size=(4, 43))
     w = torch.tensor(w, requires_grad=True)
-    structured_penalty(w, groups, sharpness=200.0, eps=1e-12, modality_weights=[1.0, 1.0, 1.0]).backward()
+    structured_penalty(w, groups, sharpness=200.0, eps=1e-12, modality_weights=[1.0, 1.0, 1.0],
+                       penalty="weighted_l1").backward()
     for r in range(3):
         g = w.grad[:, groups == r].abs()
         assert torch.allclose(g.sum(1), torch.ones(4, dtype=torch.float64), atol=1e-6)
         top = w.detach()[:, groups == r].abs().argmax(1)
         assert torch.equal(g.argmax(1), top)
+
+
+def test_lenz_penalty_by_hand():
+    """Lenz 2015's multimodal group regularisation, sum_j sum_r log(1 + lambda max_{i in r} W_ij^2),
+    on W with modalities {0, 1}, {2, 3}, {4}, lambda = 1, eps = 0 and a sharp max (alpha = 1e6):
+
+        unit 0: [0.5, -1.0 | 0, 0 | 2.0]  -> log(1 + 1) + log(1 + 0) + log(1 + 4) = log 10 = 2.302585
+        unit 1: [0, 0 | 3.0, 0 | 0]       -> 0 + log(1 + 9) + 0                    = log 10 = 2.302585
+        total 2 log 10 = 4.605170;  with lambda = 4: unit 0 = log(5) + log(17) = 4.442651.
+
+    (Today's code charged n_r max|W| = 2 * 1 + 0 + 1 * 2 = 4 for unit 0.)"""
+    g = torch.tensor([0, 0, 1, 1, 2])
+    W = torch.tensor([[0.5, -1.0, 0.0, 0.0, 2.0], [0.0, 0.0, 3.0, 0.0, 0.0]], dtype=torch.float64)
+    kw = dict(sharpness=1e6, eps=0.0)
+    assert float(structured_penalty(W, g, l0_scale=1.0, **kw)) == pytest.approx(2 * math.log(10), rel=1e-5)
+    assert float(structured_penalty(W[:1], g, l0_scale=4.0, **kw)) == pytest.approx(math.log(5) + math.log(17), rel=1e-5)
+    assert float(structured_penalty(W[:1], g, l0_scale=1.0, penalty="lenz", **kw)) == pytest.approx(math.log(10),
+                                                                                                    rel=1e-5)
+    # an unused modality costs exactly nothing, also with the default smoothing (eps, soft max)
+    assert float(structured_penalty(torch.zeros(3, 5), g, sharpness=2000.0)) == pytest.approx(0.0, abs=1e-9)
+
+
+@FEW
+@given(st.integers(1, 60), st.floats(0.05, 2.0))
+def test_lenz_penalty_does_not_scale_with_modality_size(n_r, a):
+    """One weight a in a modality of n_r inputs costs log(1 + lambda a^2) whatever n_r is (no weighting
+    by modality size; today's form charged n_r * a). The sharp soft max with the zero-row value
+    subtracted differs from the true max by at most log(n_r) / alpha."""
+    g = torch.tensor([0] * n_r + [1] * 5)
+    w = torch.zeros(1, n_r + 5, dtype=torch.float64)
+    w[0, 0] = a
+    got = float(structured_penalty(w, g, sharpness=1e7, eps=0.0, l0_scale=1.0))
+    assert got == pytest.approx(math.log1p(a * a), rel=1e-4, abs=1e-6)
+    big = torch.zeros(1, 10 * n_r + 5, dtype=torch.float64)
+    big[0, 0] = a
+    got_big = float(structured_penalty(big, torch.tensor([0] * (10 * n_r) + [1] * 5), sharpness=1e7, eps=0.0,
+                                       l0_scale=1.0))
+    assert got_big == pytest.approx(got, rel=1e-4, abs=1e-6)
+
+
+def test_lenz_penalty_pushes_a_units_weaker_modality_to_zero():
+    """A unit with a strong depth weight (1.0) and a weak colour weight (0.2), modalities of equal
+    size, lambda = 100. The gradient of log(1 + lambda m^2) is 2 lambda m / (1 + lambda m^2):
+    2 * 100 * 0.2 / (1 + 4) = 8.0 for the weak weight and 2 * 100 * 1 / 101 = 1.980 for the strong
+    one, so the weak modality gets the bigger push (an L1, like the weighted_l1 form, pushes both by
+    the same n_r). 50 plain gradient steps on the penalty alone (step 0.002) take the weak weight
+    to ~0 while the strong one keeps most of its size (it loses about 0.004 a step)."""
+    g = torch.tensor([0, 0, 1, 1])
+    w = torch.tensor([[1.0, 0.0, 0.2, 0.0]], dtype=torch.float64, requires_grad=True)
+    kw = dict(sharpness=1e5, eps=1e-12, l0_scale=100.0)
+    structured_penalty(w, g, **kw).backward()
+    assert float(w.grad[0, 2]) == pytest.approx(8.0, rel=1e-3)
+    assert float(w.grad[0, 0]) == pytest.approx(200 / 101, rel=1e-3)
+    for _ in range(50):
+        w.grad = None
+        structured_penalty(w, g, **kw).backward()
+        with torch.no_grad():
+            w -= 0.002 * w.grad
+    weak, strong = abs(float(w.detach()[0, 2])), float(w.detach()[0, 0])
+    assert weak < 0.01 and strong > 0.7
+
+
+def test_structured_penalty_bad_arguments():
+    g = torch.tensor([0, 0, 1])
+    with pytest.raises(ValueError, match="^penalty: "):
+        structured_penalty(torch.zeros(1, 3), g, 10.0, penalty="l1")
+    with pytest.raises(ValueError, match="^modality_weights: "):
+        structured_penalty(torch.zeros(1, 3), g, 10.0, modality_weights=[1, 1])  # Lenz's form has none
+    with pytest.raises(ValueError, match="^penalty: "):
+        SparseAutoencoder(3, 2, groups=[0, 0, 1], penalty="eq9")
+    with pytest.raises(ValueError, match="^l0_scale: "):
+        SparseAutoencoder(3, 2, groups=[0, 0, 1], l0_scale=0.0)
+
+
+def test_layer_defaults_to_lenz_form_and_its_weight():
+    ae = SparseAutoencoder(3, 2, groups=[0, 0, 1])
+    assert ae.penalty == "lenz" and ae.structured_weight == STRUCTURED_WEIGHT["lenz"]
+    old = SparseAutoencoder(3, 2, groups=[0, 0, 1], penalty="weighted_l1")
+    assert old.structured_weight == STRUCTURED_WEIGHT["weighted_l1"] == 0.01
+    w = torch.tensor([[0.3, 0.0, 0.1], [0.0, 0.0, 0.0]])
+    with torch.no_grad():
+        ae.weight_param.copy_(w)
+        want = ae.structured_weight / 3 * float(structured_penalty(w, torch.tensor([0, 0, 1]), ae.sharpness, ae.eps))
+        assert float(ae.weight_terms()["structured"]) == pytest.approx(want, rel=1e-6)
 
 
 # --------------------------------------------------------------------------
@@ -203,7 +293,7 @@ def test_masked_error_is_mean_over_visible_inputs_by_hand():
 def test_pretraining_decreases_reconstruction_error():
     x, groups = planted(n=400)
     v = np.random.default_rng(0).random(x.shape) < 0.9
-    ae = pretrain_stack(x, v, groups, sizes=(12,), epochs=15, progress=False)[0]
+    ae = pretrain_stack(x, v, groups, sizes=(12,), epochs=15, structured_weight=PLANTED_WEIGHT, progress=False)[0]
     recon = ae.history.terms["recon"]
     assert len(recon) == 15
     assert recon[-1] < 0.8 * recon[0]
@@ -216,15 +306,18 @@ def test_pretraining_decreases_reconstruction_error():
 def test_structured_penalty_makes_units_use_fewer_modalities():
     """Planted data whose sources each live in one modality, L-BFGS as Lenz: with the
     structured penalty each unit's weights concentrate in fewer modalities (a modality
-    counts when its largest weight is >= 30% of the unit's largest).  Seeded; over seeds
-    0-4 the gap was 0.6 to 1.2 modalities per unit, we ask for 0.3."""
+    counts when its largest weight is >= 30% of the unit's largest).  Seeded; with Lenz's form
+    at 0.3 seed 0 gave 1.67 modalities per unit against 2.58 without; with GraspLab's
+    weighted_l1 at 0.06, 0.6 to 1.2 fewer over seeds 0-4. We ask for 0.3 fewer."""
     x, groups = planted(n=600, seed=0)
     used = {}
-    for structured in (True, False):
+    for structured, kw in ((True, dict(structured_weight=0.3)),
+                           ("weighted_l1", dict(penalty="weighted_l1", structured_weight=0.06)), (False, {})):
         ae = pretrain_stack(x, None, groups, sizes=(12,), epochs=8, optimizer="lbfgs",
-                            structured=structured, structured_weight=0.06, progress=False)[0]
+                            structured=bool(structured), progress=False, **kw)[0]
         used[structured] = modality_usage(ae, 0.3).sum(1).mean()
     assert used[True] <= used[False] - 0.3
+    assert used["weighted_l1"] <= used[False] - 0.3
 
 
 def test_structured_false_drops_the_term():
@@ -238,34 +331,77 @@ def test_structured_false_drops_the_term():
         assert float(on.loss_terms(xt)["recon"]) == float(off.loss_terms(xt)["recon"])
 
 
-def test_share_filters_ties_channels_within_a_modality():
-    """Lenz-like layout: channel 0 depth, 1-3 colour, 4-5 normals (size 3): every channel
-    of a modality has the same 3x3 filter, and there is one free filter per modality."""
-    channels = np.array([0, 1, 1, 1, 2, 2])
-    groups = np.repeat(channels, 9)
-    x = np.random.default_rng(0).normal(size=(64, 54)).astype(np.float32)
-    ae = pretrain_stack(x, None, groups, sizes=(5,), epochs=2, share_filters=True, patch_size=3, progress=False)[0]
-    assert ae.weight_param.shape == (5, 3 * 9)
-    w = ae.weight.detach().reshape(5, 6, 3, 3)
-    assert torch.equal(w[:, 1], w[:, 2]) and torch.equal(w[:, 1], w[:, 3])
-    assert torch.equal(w[:, 4], w[:, 5])
-    assert not torch.equal(w[:, 0], w[:, 1]) and not torch.equal(w[:, 1], w[:, 4])
-    # the gradient reaches the shared filter from every channel that uses it
-    ae.zero_grad()
-    ae.loss_terms(torch.from_numpy(x))["loss"].backward()
-    assert ae.weight_param.grad.shape == ae.weight_param.shape
-    filters = first_layer_filters(ae, modality_names=["depth", "colour", "normals"])  # size from the layer
-    assert filters["colour"].shape == (5, 3, 3, 3)
-    assert np.array_equal(filters["colour"][:, 0], filters["colour"][:, 2])
+def wang_layout(size=3):
+    """Wang's 9 channels, channel-major: R G B (modality 0), X Y Z (1), Nx Ny Nz (2)."""
+    return np.repeat(np.array([0, 0, 0, 1, 1, 1, 2, 2, 2]), size * size)
+
+
+def test_wang_shared_filter_gives_the_same_response_on_colour_and_depth():
+    """Wang's sharing: a shared unit's X, Y, Z weights are its R, G, B weights, channel for channel, so
+    one patch content put in the colour block (depth and normals 0) or in the depth block (colour and
+    normals 0) gives the same activation. A free unit (the second half) sees them differently, and
+    the normal block of a shared unit is its own. On today's code share_filters tied R = G = B instead."""
+    groups = wang_layout(3)
+    ae = SparseAutoencoder(81, 6, groups=groups, share_filters=True, seed=0)
+    assert ae.n_shared == 3  # ceil(6 / 2)
+    content = torch.randn(4, 27, generator=torch.Generator().manual_seed(1))  # 4 patches of 3 channels x 3 x 3
+    in_colour, in_depth = torch.zeros(4, 81), torch.zeros(4, 81)
+    in_colour[:, :27] = content
+    in_depth[:, 27:54] = content
+    with torch.no_grad():
+        h_c, h_d = ae.encode(in_colour), ae.encode(in_depth)
+    assert torch.allclose(h_c[:, :3], h_d[:, :3], atol=1e-6, rtol=0)  # the same up to summation order
+    assert not torch.allclose(h_c[:, 3:], h_d[:, 3:])
+    w = ae.weight.detach().reshape(6, 9, 3, 3)
+    for c in range(3):  # R = X, G = Y, B = Z per shared unit; R != G (colour is kept)
+        assert torch.equal(w[:3, c], w[:3, 3 + c])
+    assert not torch.equal(w[:3, 0], w[:3, 1])
+    assert not torch.equal(w[:3, 6], w[:3, 0])  # normals: free
+    # the gradient reaches the one shared parameter from both modalities; the unused block stays 0
+    x = torch.randn(16, 81, generator=torch.Generator().manual_seed(2))
+    ae.loss_terms(x)["loss"].backward()
+    grad = ae.weight_param.grad
+    assert torch.count_nonzero(grad[:3, 27:54]) == 0 and torch.count_nonzero(ae.weight_param.detach()[:3, 27:54]) == 0
+    assert torch.count_nonzero(grad[:3, :27]) == 27 * 3
+
+
+def test_wang_sharing_survives_pretraining_and_a_checkpoint():
+    x = np.random.default_rng(0).normal(size=(64, 81)).astype(np.float32)
+    stack = pretrain_stack(x, None, wang_layout(3), sizes=(5, 3), epochs=2, share_filters=True, n_shared=2,
+                           patch_size=3, modality_names=["RGB", "depth XYZ", "normals"], progress=False)
+    w = stack[0].weight.detach()
+    assert torch.equal(w[:2, :27], w[:2, 27:54]) and not torch.equal(w[2:, :27], w[2:, 27:54])
+    filters = first_layer_filters(stack[0])
+    assert np.array_equal(filters["RGB"][:2], filters["depth XYZ"][:2])
+    back = scorer_from_state(scorer_state(GraspScorer(stack)))
+    assert back.layers[0].n_shared == 2 and back.layers[0].shared_modalities == (0, 1)
+    assert np.array_equal(back.score(x), GraspScorer(stack).score(x))
 
 
 def test_share_filters_bad_layouts():
-    with pytest.raises(ValueError, match="share_filters"):
-        SparseAutoencoder(18, 2, groups=[0] * 18, share_filters=True)
-    with pytest.raises(ValueError, match="groups: channel 1"):
-        SparseAutoencoder(18, 2, groups=[0] * 9 + [0] * 4 + [1] * 5, share_filters=True, patch_size=3)
-    with pytest.raises(ValueError, match="patch_size"):
-        SparseAutoencoder(18, 2, groups=[0] * 18, share_filters=True, patch_size=4)
+    with pytest.raises(ValueError, match="^share_filters: needs groups"):
+        SparseAutoencoder(18, 2, share_filters=True)
+    with pytest.raises(ValueError, match="^shared_modalities: modality 0 has 9 inputs and modality 1 27"):
+        SparseAutoencoder(63, 2, groups=np.repeat([0, 1, 1, 1, 2, 2, 2], 9), share_filters=True)  # Lenz's layout
+    with pytest.raises(ValueError, match="^shared_modalities: expected two different"):
+        SparseAutoencoder(81, 2, groups=wang_layout(3), share_filters=True, shared_modalities=(0, 3))
+    with pytest.raises(ValueError, match="^n_shared: "):
+        SparseAutoencoder(81, 2, groups=wang_layout(3), share_filters=True, n_shared=3)
+
+
+def test_old_checkpoint_configs_load_with_their_penalty():
+    """A layer config written before issue 10 has no 'penalty': it was trained with GraspLab's
+    n_r max|W| form, and loads as penalty='weighted_l1'; its share_filters=True meant the old R = G = B
+    tying, which is gone: a clear error."""
+    scorer = GraspScorer([SparseAutoencoder(6, 2, groups=[0, 0, 1, 1, 2, 2], penalty="weighted_l1", seed=0)])
+    state = scorer_state(scorer)
+    for key in ("penalty", "l0_scale", "n_shared", "shared_modalities"):
+        del state["layers"][0][key]
+    back = scorer_from_state(state)
+    assert back.layers[0].penalty == "weighted_l1" and back.layers[0].structured_weight == 0.01
+    state["layers"][0]["share_filters"] = True
+    with pytest.raises(ValueError, match="layers\\[0\\]: .*old within-modality filter tying"):
+        scorer_from_state(state)
 
 
 # --------------------------------------------------------------------------
@@ -294,7 +430,7 @@ def test_fine_tune_separates_a_planted_linear_problem():
     x, groups = planted(n=600)
     w = np.random.default_rng(5).normal(size=x.shape[1])
     y = (x @ w > 0).astype(np.int64)
-    stack = pretrain_stack(x, None, groups, sizes=(12, 8), epochs=3, progress=False)
+    stack = pretrain_stack(x, None, groups, sizes=(12, 8), epochs=3, structured_weight=PLANTED_WEIGHT, progress=False)
     scorer = GraspScorer(stack)
     assert np.allclose(scorer.score(x), 0.5)  # the logistic unit starts at zero
     hist = fine_tune(scorer, x, y, epochs=50, lr=1e-2, batch_size=200, progress=False,
@@ -315,7 +451,7 @@ def test_label_smoothing_keeps_the_outputs_off_0_and_1():
     about [0.05, 0.95] for e = 0.2; both still separate the classes."""
     x, groups = planted(n=400)
     y = (x[:, 0] > 0).astype(np.int64)
-    stack = pretrain_stack(x, None, groups, sizes=(8,), epochs=2, progress=False)
+    stack = pretrain_stack(x, None, groups, sizes=(8,), epochs=2, structured_weight=PLANTED_WEIGHT, progress=False)
     plain, smooth = GraspScorer(stack), GraspScorer(stack)
     fine_tune(plain, x, y, epochs=60, lr=1e-2, seed=1, progress=False)
     fine_tune(smooth, x, y, epochs=60, lr=1e-2, seed=1, label_smoothing=0.2, progress=False)
@@ -341,14 +477,15 @@ def test_fine_tune_is_deterministic():
 def test_scorer_state_round_trip(tmp_path):
     x, groups = planted(n=64)
     stack = pretrain_stack(x, None, groups, sizes=(6, 3), epochs=1, share_filters=True, patch_size=4,
-                           modality_names=["depth", "colour", "normals"], progress=False)
+                           modality_names=["colour", "depth", "normals"], progress=False)
     scorer = GraspScorer(stack)
     fine_tune(scorer, x, (x[:, 0] > 0), epochs=1, progress=False)
     path = tmp_path / "scorer.pt"
     torch.save(scorer_state(scorer), path)
     back = scorer_from_state(torch.load(path, weights_only=True))
     assert np.array_equal(back.score(x), scorer.score(x))
-    assert back.layers[0].share_filters and back.layers[0].modality_names == ["depth", "colour", "normals"]
+    assert back.layers[0].share_filters and back.layers[0].modality_names == ["colour", "depth", "normals"]
+    assert back.layers[0].penalty == "lenz" and back.layers[0].n_shared == 3
     assert torch.equal(back.layers[0].groups, scorer.layers[0].groups)
     with pytest.raises(ValueError, match="state"):
         scorer_from_state({"kind": "something else"})

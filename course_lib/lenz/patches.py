@@ -40,7 +40,9 @@ interpolated by normalised convolution (the blurred and interpolated
 ``value * valid`` divided by the blurred and interpolated ``valid``), so a
 hole never drags its neighbours' values toward 0; the interpolated validity
 is the patch's mask, re-binarised at 0.75.  Per patch, depth entries more
-than 4 standard deviations from the patch's mean depth are masked; masked
+than 4 standard deviations from the patch's mean depth are masked, in two
+passes as in Lenz's released code (the second pass recomputes the mean and
+deviation without the first pass's outliers, which had inflated them); masked
 entries inside the rectangle are filled with their channel's mean valid
 value (for figures and a neutral feature), while the mask keeps marking them
 invalid for the whitening.  Lenz's normals are turned into the gripper frame.
@@ -365,6 +367,7 @@ def extract_patches(
     normal_channels="auto",
     depth_channel="auto",
     outlier_sigma: float | None = 4.0,
+    outlier_passes: int = 2,
     antialias: bool = True,
     batch: int = 64,
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -382,6 +385,8 @@ def extract_patches(
     depth_channel: the channel (metres) cleaned of outliers; 'auto': 0 for
     Lenz, 5 (Z) for Wang, none for generic; None: no cleaning.
     outlier_sigma: the outlier threshold in standard deviations (None: no cleaning).
+    outlier_passes: how many times the cleaning is applied (Lenz's code: 2;
+    1 is GraspLab's single pass before issue 10; >= 1).
     antialias: pre-blur when shrinking (False: plain bilinear sampling).
     batch: rectangles processed at a time (speed and memory only; the
     results do not depend on it).
@@ -413,7 +418,11 @@ def extract_patches(
     entries more than ``outlier_sigma`` standard deviations from the
     patch's mean valid depth are masked, in every depth-derived channel
     (Lenz: depth and normals; Wang: XYZ and normals; generic: the depth
-    channel only).
+    channel only).  This is repeated ``outlier_passes`` times, each pass
+    with the mean and (population) standard deviation of the entries still
+    valid: one far reading inflates the first pass's deviation enough to
+    hide a nearer outlier, which the second pass then finds (Lenz's code
+    makes two passes).
 
     Filling: inside entries that are masked (missing, outliers) get the
     mean of their channel's valid entries in the patch (0 if none), so a
@@ -440,6 +449,7 @@ def extract_patches(
         raise ValueError("grasps: every rectangle needs w > 0 and h > 0")
     size = _check_size(size)
     check_int(batch, "batch", low=1)
+    check_int(outlier_passes, "outlier_passes", low=1)
     ok = _validity(ch, valid)
     if outlier_sigma is not None:
         outlier_sigma = check_float(outlier_sigma, "outlier_sigma")
@@ -462,7 +472,7 @@ def extract_patches(
     for start in range(0, n, batch):
         sl = order[start:start + batch]
         vals, m = _patch_batch(pyramid, g[sl], scale[sl], level[sl], size, plane_of, normals, dch, derived,
-                               outlier_sigma)
+                               outlier_sigma, int(outlier_passes))
         patches[sl] = vals
         masks[sl] = m
     return patches, masks
@@ -538,7 +548,7 @@ def _source_stack(ch: np.ndarray, ok: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return src, plane_of
 
 
-def _patch_batch(pyramid, g, scale, level, size, plane_of, normals, dch, derived, outlier_sigma):
+def _patch_batch(pyramid, g, scale, level, size, plane_of, normals, dch, derived, outlier_sigma, passes):
     """(B, C, S, S) values and masks of a batch of rectangles sorted by pyramid level."""
     b, n_ch = g.shape[0], plane_of.size
     k = next(iter(pyramid.values())).shape[2]
@@ -561,7 +571,8 @@ def _patch_batch(pyramid, g, scale, level, size, plane_of, normals, dch, derived
     if normals is not None:
         _rotate_normals(vals, m, g[:, 4], normals)
     if derived is not None:
-        _mask_depth_outliers(vals, m, dch[0], derived, outlier_sigma)
+        for _ in range(passes):  # Lenz's code: two passes, each on what the last one left
+            _mask_depth_outliers(vals, m, dch[0], derived, outlier_sigma)
     _fill_masked(vals, m, inside)
     return vals, m
 

@@ -120,8 +120,9 @@ def fine_tune(
     zeroed) or None.
     Loss: mean binary cross-entropy of the logistic output, plus (with
     ``penalties=True``) each layer's weight penalties as pre-trained: the L1
-    weight decay and, for a layer pre-trained with ``structured=True``, the
-    structured penalty of eq. (9), scaled as in pre-training.
+    weight decay and, for a layer pre-trained with ``structured=True``, its
+    structured penalty (Lenz's multimodal group regularisation, or the
+    layer's ``penalty`` form), scaled as in pre-training.
     label_smoothing: the targets become ``y * (1 - e) + e / 2`` for this e
     in [0, 1) (0: the labels as given), so that the outputs stop short of
     0 and 1.
@@ -210,6 +211,23 @@ def _architecture(scorer: GraspScorer) -> dict:
     return {"layers": [layer.config() for layer in scorer.layers]}
 
 
+def _legacy_layer_config(cfg: dict, where: str) -> dict:
+    """A layer config written before issue 10, in today's terms.
+
+    Those configs name no ``penalty``: their structured penalty was GraspLab's size-weighted L1
+    of each modality's max, so they load with ``penalty='weighted_l1'`` (and their recorded
+    ``structured_weight``).  Their ``share_filters=True`` meant tying the channels inside each
+    modality (R = G = B), which no longer exists: ValueError, retrain.
+    """
+    if "penalty" in cfg:
+        return cfg
+    if cfg.get("share_filters"):
+        raise ValueError(f"{where}: this layer was trained with GraspLab's old within-modality filter tying "
+                         "(share_filters before issue 10, R = G = B), which was replaced by Wang's colour-depth "
+                         "sharing; retrain it")
+    return {**cfg, "penalty": "weighted_l1"}
+
+
 def scorer_state(scorer: GraspScorer) -> dict:
     """A dict of plain values and tensors that :func:`scorer_from_state` rebuilds from.
 
@@ -246,6 +264,7 @@ def scorer_from_state(state: dict, where: str = "state") -> GraspScorer:
     for i, cfg in enumerate(configs):
         if not isinstance(cfg, dict):
             raise ValueError(f"{where}: layers[{i}]: expected a dict of settings, got {type(cfg).__name__}")
+        cfg = _legacy_layer_config(cfg, f"{where}: layers[{i}]")
         try:
             layers.append(SparseAutoencoder(**cfg))
         except (TypeError, ValueError) as err:  # an unknown or mistyped setting

@@ -12,7 +12,8 @@ graspable / not-graspable labels.  This module is the unsupervised part:
   inputs are real numbers) or ``sigmoid(h W + c)`` (layer 2: its inputs are
   layer-1 codes in (0, 1)).
 * the penalties of its objective (:func:`smoothed_l1`, :func:`soft_max`,
-  :func:`structured_penalty`, Lenz's eq. (9)), as pure functions;
+  :func:`structured_penalty`, Lenz's multimodal group regularisation), as
+  pure functions;
 * :func:`pretrain_stack`: greedy layer-wise pre-training.
 
 The supervised network (``GraspScorer``, ``fine_tune``, its checkpoint
@@ -36,7 +37,8 @@ averaged over the examples), so its numbers read like a per-feature error::
     recon      = sum_i V_i (x_hat_i - x_i)^2 / n_visible        (masked inputs do not count)
     sparsity   = (sparsity / D)        * sum_j g(h_j)            g(u) = sqrt(u^2 + eps), smoothed L1
     weight_l1  = (weight_decay_l1 / D) * sum_jk g(W_jk)
-    structured = (structured_weight / D) * sum_j sum_r s_r * softmax_{k in r} g(W_jk)   eq. (9)
+    structured = (structured_weight / D) * sum_j sum_r log(1 + l0_scale * m_jr^2)   (Lenz's form)
+                 m_jr = max_{k in r} |W_jk|, smoothed (below)
 
 With every input visible, ``recon`` is the mean squared error over the D
 features, i.e. Lenz's summed error divided by D; a partly masked example is
@@ -49,33 +51,58 @@ example: Lenz's coefficient for N training patches is ours times N.  Masked
 inputs are set to zero before encoding (the whitening does that too), so
 neither the loss nor its gradient depends on the value of a masked input.
 
-The multimodal structured penalty (``structured=True``) is Lenz's eq. (9):
-for each hidden unit j and modality r, the largest weight magnitude into that
-modality, summed over modalities.  A unit pays once per modality it uses,
-however many inputs of that modality it uses, which drives each unit to use
-few modalities.  The max is smoothed by log-sum-exp with ``sharpness`` alpha,
-``softmax(v) = log(sum exp(alpha v)) / alpha``, which lies between ``max(v)``
-and ``max(v) + log(n) / alpha`` for n values (:func:`soft_max`).  Each
-modality's max is weighted by s_r, by default n_r, the modality's number of
-inputs.  A unit whose weights into modality r all have magnitude a then
-pays n_r * a, what the L1 norm would charge, so ``structured_weight`` means
-the same for any patch size and compares directly with ``weight_decay_l1``.
-But a single weight a into modality r also costs n_r * a, and more weights up
-to that size cost nothing more: a unit uses a modality broadly or not at
-all, and every extra modality it touches adds a term.
-(``modality_weights=[1, 1, 1]`` gives the unweighted sum of eq. (9).)
-The defaults (``structured_weight=0.01``, ``sharpness=2000``) were chosen on
-planted data whose sources each live in one modality (10,000 patches of
-24x24 depth + 3 colour + 3 normal channels, D = 4032, 50 units, 10 Adam
-epochs): units used 2 modalities on average instead of 3, for a 10% higher
-reconstruction error; 0.1 leaves every unit with one modality but a much
-worse reconstruction.
+The multimodal structured penalty (``structured=True``)
+--------------------------------------------------------
+Lenz, Lee & Saxena, "Deep learning for detecting robotic grasps", IJRR 34
+(2015), the multimodal group regularisation: a hidden unit should use few
+modalities, so the penalty *counts* the modalities each unit uses.  Unit j
+uses modality r as much as its largest weight into r, and a smooth L0 of
+that largest weight counts it::
 
-Wang et al. (2016) share one spatial filter between the channels of a
-modality: ``share_filters=True`` reparameterises the first-layer weights so
-that within each modality every channel of unit j has the same size x size
-filter (``W[j, c] == W[j, c']`` when channels c and c' have the same group);
-the free parameter is one filter per unit per modality.
+    f(W) = sum_j sum_r log(1 + lambda * max_{i in r} W_ij^2)     (penalty='lenz', the default)
+
+with no weighting by the modality's size: a modality of 576 inputs and one
+of 1728 cost the same to use.  lambda is ``l0_scale``.  A weight well above
+``1 / sqrt(lambda)`` costs about ``log(lambda m^2)``, nearly flat in m (L0:
+"used"), one near 0 costs about ``lambda m^2`` (unused); the gradient,
+``2 lambda m / (1 + lambda m^2)``, is largest at ``m = 1 / sqrt(lambda)``
+and falls off above, so a unit's *weaker* modality is pushed to zero harder
+than its strong one (an L1 pushes both equally).  As in Lenz's released
+MATLAB (``logSumExpL0Cost``), the max is a log-sum-exp soft max of the
+smoothed magnitudes ``g(W) = sqrt(W^2 + eps)`` with ``sharpness`` alpha
+(his ``lseScale``), minus its value at W = 0 so that an unused modality
+costs exactly 0 (:func:`soft_max`: within ``log(n) / alpha`` of the max).
+Where the paper gives no number (``l0_scale``, ``structured_weight``,
+``sharpness`` for our whitened 24 x 24 patches) the defaults are ours: see
+:class:`SparseAutoencoder`.
+
+``penalty='weighted_l1'`` is GraspLab's own variant (the default before
+issue 10, not Lenz's form): ``sum_j sum_r s_r * max_{k in r} |W_jk|``, an
+L1 of the max weighted by s_r, by default n_r, the modality's number of
+inputs (``modality_weights`` sets the s_r).  A unit whose weights into
+modality r all have magnitude a then pays n_r * a, what the L1 norm would
+charge; it charges big modalities more and so pushes units toward the
+smallest one (depth).  Checkpoints trained before issue 10 record no
+``penalty`` and load with this form (``scorer_from_state``).
+
+Wang's shared filters (``share_filters=True``)
+----------------------------------------------
+Wang et al. (2016), on their 9 channels (R G B, depth as X Y Z, surface
+normals): the colour and the depth modality are related, so the first layer
+has a set of shared-weight filters applied to both the colour and the depth
+modality, while the surface normals are learned separately.  Here the first
+``n_shared`` units of layer 1 are shared filters: a shared unit's weights
+into the second modality of ``shared_modalities`` (default (0, 1): XYZ) are
+its weights into the first (RGB), channel for channel (R with X, G with Y,
+B with Z, pixel for pixel), one free parameter for both; its weights into
+the normals are its own.  The other units are free in every modality.
+Where Wang are silent we chose: half of the units are shared (``n_shared``
+default ``ceil(H / 2)``), and a shared unit sums its two responses, as a
+convolution filter over stacked channels does: ``h = sigmoid(w . x_colour +
+w . x_depth + w_n . x_normals + b)``, so the same content in the colour or
+in the depth block gives the same response.  (Before issue 10 GraspLab tied
+the channels *inside* each modality instead, R = G = B, which lost colour;
+that tying is gone.)
 
 >>> import numpy as np
 >>> X = np.random.default_rng(0).normal(size=(256, 12)).astype(np.float32)
@@ -104,6 +131,9 @@ from course_lib.train import FitConfig, fit
 
 __all__ = [
     "SIZES",
+    "PENALTIES",
+    "L0_SCALE",
+    "STRUCTURED_WEIGHT",
     "smoothed_l1",
     "soft_max",
     "structured_penalty",
@@ -132,6 +162,17 @@ def __getattr__(name: str):
 #: Hidden-layer sizes of Lenz's two networks: the small one scores every
 #: candidate, the large one re-scores the best few.
 SIZES = {"small": (50, 50), "large": (200, 200)}
+
+#: The forms of the structured penalty: Lenz's smooth L0 of each modality's largest weight, and
+#: GraspLab's own size-weighted L1 of it (see the module docstring).
+PENALTIES = ("lenz", "weighted_l1")
+
+#: lambda of Lenz's log(1 + lambda m^2): weights above 1 / sqrt(lambda) = 0.01 count as "used"
+#: (whitened inputs; our initial weights are up to 0.038 for D = 4032).  Ours: the paper gives none.
+L0_SCALE = 1e4
+
+#: structured_weight's default for each form (ours; see SparseAutoencoder).
+STRUCTURED_WEIGHT = {"lenz": 0.3, "weighted_l1": 0.01}
 
 
 
@@ -172,40 +213,65 @@ def structured_penalty(
     sharpness: float,
     eps: float = 1e-6,
     modality_weights: Sequence[float] | None = None,
+    *,
+    penalty: str = "lenz",
+    l0_scale: float = L0_SCALE,
 ) -> torch.Tensor:
-    """Lenz's multimodal group penalty, eq. (9), smoothed: a scalar tensor.
+    """The multimodal structured penalty on first-layer weights, smoothed: a scalar tensor.
 
     weight: (H, D) first-layer weights (row j = hidden unit j).
-    groups: (D,) int64 modality of each input.
-    Returns ``sum_j sum_r s_r * soft_max_{k: groups[k] == r} g(W_jk)`` with
-    ``g(w) = sqrt(w^2 + eps)`` and ``s_r = modality_weights[i]`` for the i-th
-    modality, by default n_r, its number of inputs.  Modalities are the
-    distinct values of ``groups``, in increasing order.
+    groups: (D,) int64 modality of each input; modalities are the distinct
+    values, in increasing order.  sharpness: alpha of the soft max
+    (:func:`soft_max`); eps: the smoothing of ``g(w) = sqrt(w^2 + eps)``.
 
-    A unit with weights ``a`` on 3 inputs of one modality pays about
-    ``s_r a``; the same weights spread over 3 modalities pay about
-    ``(s_1 + s_2 + s_3) a``.
+    ``penalty='lenz'`` (Lenz, Lee & Saxena 2015, IJRR, the multimodal group
+    regularisation; see the module docstring): ``sum_j sum_r log(1 +
+    l0_scale * m_jr^2)``, ``m_jr = soft_max_{k in r} g(W_jk) - soft_max(g(0))``
+    (the smooth max of unit j's weight magnitudes into modality r, 0 when
+    they are all 0), with no weighting by modality size.
+    ``modality_weights`` must be None.
 
-    >>> W = torch.tensor([[1.0, 1.0, 0.0, 0.0]])
-    >>> g = torch.tensor([0, 0, 1, 1])
-    >>> round(float(structured_penalty(W, g, sharpness=1e4, eps=0.0, modality_weights=[1, 1])), 3)
-    1.0
-    >>> round(float(structured_penalty(W, g, sharpness=1e4, eps=0.0)), 3)  # s_r = 2 inputs each
+    ``penalty='weighted_l1'`` (GraspLab's own variant, not Lenz's form):
+    ``sum_j sum_r s_r * soft_max_{k in r} g(W_jk)`` with ``s_r =
+    modality_weights[i]`` for the i-th modality, by default n_r, its number
+    of inputs.
+
+    Raises ValueError for a bad penalty name, groups of the wrong shape or
+    modality weights that do not fit.
+
+    >>> W = torch.tensor([[0.5, -1.0, 0.0, 0.0, 2.0]])
+    >>> g = torch.tensor([0, 0, 1, 1, 2])
+    >>> round(float(structured_penalty(W, g, sharpness=1e6, eps=0.0, l0_scale=1.0)), 4)  # log 2 + 0 + log 5
+    2.3026
+    >>> W = torch.tensor([[1.0, 1.0, 0.0, 0.0]]); g = torch.tensor([0, 0, 1, 1])
+    >>> round(float(structured_penalty(W, g, sharpness=1e4, eps=0.0, penalty='weighted_l1')), 3)  # s_r = 2
     2.0
     """
+    if penalty not in PENALTIES:
+        raise ValueError(f"penalty: expected one of {PENALTIES}, got {penalty!r}")
     groups = torch.as_tensor(groups, device=weight.device)
     if groups.shape != weight.shape[1:]:
         raise ValueError(f"groups: expected shape ({weight.shape[1]},) for weight {tuple(weight.shape)}, got {tuple(groups.shape)}")
     modalities = torch.unique(groups).tolist()
+    if penalty == "lenz" and modality_weights is not None:
+        raise ValueError("modality_weights: only penalty='weighted_l1' weights the modalities (Lenz's form does not)")
     if modality_weights is not None and len(modality_weights) != len(modalities):
         raise ValueError(f"modality_weights: {len(modality_weights)} weights for {len(modalities)} modalities")
     mags = torch.sqrt(weight * weight + eps)
     total = weight.new_zeros(())
     for i, r in enumerate(modalities):
         in_r = groups == r
-        s_r = float(in_r.sum()) if modality_weights is None else float(modality_weights[i])
-        # eq. (9): each unit pays s_r * max_{k in modality r} |W_jk|, the max as a log-sum-exp soft max
-        total = total + s_r * soft_max(mags[:, in_r], sharpness, dim=1).sum()
+        n_r = int(in_r.sum())
+        top = soft_max(mags[:, in_r], sharpness, dim=1)  # (H,) smooth max_{k in r} |W_jk|
+        if penalty == "lenz":
+            # the soft max of an all-zero row, subtracted so that an unused modality costs 0 (Lenz's code)
+            m = top - (math.sqrt(eps) + math.log(n_r) / sharpness)
+            # Lenz 2015, multimodal group regularisation: sum_j sum_r log(1 + lambda * max_{i in r} W_ij^2)
+            total = total + torch.log1p(l0_scale * m * m).sum()
+        else:
+            s_r = float(n_r) if modality_weights is None else float(modality_weights[i])
+            # GraspLab's variant: each unit pays s_r * max_{k in r} |W_jk| (an L1 of the max, weighted by size)
+            total = total + s_r * top.sum()
     return total
 
 
@@ -214,25 +280,28 @@ def structured_penalty(
 # --------------------------------------------------------------------------
 
 
-def _tie_index(groups: np.ndarray, patch_size: int) -> tuple[np.ndarray, int]:
-    """Column of the free filter parameter that each of the D inputs reads.
+def _wang_tie_index(groups: np.ndarray, shared_modalities) -> np.ndarray:
+    """(D,) column of the layer's weight that each input of a shared unit reads.
 
-    Channel c of the (C, size, size) layout reads slot ``modality rank of c``:
-    every channel of a modality shares one size x size filter.
+    Inputs of the second shared modality read the first modality's columns, k-th input with
+    k-th input (channel-major order: channel for channel, pixel for pixel); every other input
+    reads its own column.
     """
-    d = groups.shape[0]
-    s2 = patch_size * patch_size
-    if d % s2:
-        raise ValueError(f"patch_size: D = {d} is not a whole number of {patch_size}x{patch_size} channels")
-    per_channel = groups.reshape(d // s2, s2)
-    if not (per_channel == per_channel[:, :1]).all():
-        c = int(np.nonzero((per_channel != per_channel[:, :1]).any(axis=1))[0][0])
-        raise ValueError(f"groups: channel {c} of the (C, {patch_size}, {patch_size}) layout mixes modalities; "
-                         "share_filters needs one modality per channel")
-    modalities = np.unique(groups)
-    slot = np.searchsorted(modalities, per_channel[:, 0])  # (C,) slot of each channel
-    index = (slot[:, None] * s2 + np.arange(s2)[None, :]).reshape(-1)
-    return index.astype(np.int64), int(modalities.size * s2)
+    try:
+        a, b = (int(m) for m in shared_modalities)
+    except (TypeError, ValueError):
+        raise ValueError(f"shared_modalities: expected two modality ids, got {shared_modalities!r}") from None
+    present = set(np.unique(groups).tolist())
+    if a == b or a not in present or b not in present:
+        raise ValueError(f"shared_modalities: expected two different modalities of groups {sorted(present)}, "
+                         f"got {(a, b)}")
+    cols_a, cols_b = np.flatnonzero(groups == a), np.flatnonzero(groups == b)
+    if cols_a.size != cols_b.size:
+        raise ValueError(f"shared_modalities: modality {a} has {cols_a.size} inputs and modality {b} "
+                         f"{cols_b.size}; a shared filter needs the same number in both")
+    index = np.arange(groups.size, dtype=np.int64)
+    index[cols_b] = cols_a
+    return index
 
 
 class SparseAutoencoder(nn.Module):
@@ -248,25 +317,37 @@ class SparseAutoencoder(nn.Module):
         increasing group order (for the filter views).
     sparsity, weight_decay_l1, structured_weight: the coefficients of the
         objective in the module docstring; ``structured=False`` drops the
-        structured term (the ablation).  sharpness: alpha of the smooth max;
-        the default suits weights of order 0.01 to 0.1 (the smooth max exceeds
-        the true one by at most log(n)/alpha: 0.003 for 500 inputs, 0.004 for
-        a 24x24x3 modality).  modality_weights: the s_r, one per modality in
+        structured term (the ablation).
+    penalty: the structured penalty's form, ``'lenz'`` (Lenz 2015's smooth
+        L0 of each modality's largest weight, the default) or
+        ``'weighted_l1'`` (GraspLab's own size-weighted L1 of it).
+    structured_weight: None picks the form's default,
+        ``STRUCTURED_WEIGHT[penalty]`` (ours; the paper's coefficient is for
+        its own scaling of the objective).
+    l0_scale: lambda of Lenz's ``log(1 + lambda m^2)`` (``'lenz'`` only).
+    sharpness: alpha of the smooth max; the default suits weights of order
+        0.01 to 0.1 (the smooth max exceeds the true one by at most
+        log(n)/alpha: 0.003 for 500 inputs, 0.004 for a 24x24x3 modality).
+    modality_weights: the s_r of ``'weighted_l1'``, one per modality in
         increasing group order (default: each modality's number of inputs).
-    share_filters: Wang's shared filters: one size x size spatial filter per
-        unit and modality, used by every channel of that modality (needs
-        ``groups`` and ``patch_size``).
-    patch_size: the patch side (size); needed by ``share_filters``, and
-        recorded for :func:`first_layer_filters`.
+    share_filters: Wang's shared filters: the first ``n_shared`` units read
+        the two ``shared_modalities`` (default (0, 1): Wang's RGB and XYZ)
+        through one filter, channel for channel; needs ``groups`` with the
+        same number of inputs in both.  n_shared: how many units share
+        (default ``ceil(H / 2)``; ours, Wang do not say).
+    patch_size: the patch side (size), recorded for :func:`first_layer_filters`.
     eps: the smoothing of ``g(u) = sqrt(u^2 + eps)``.
     seed: the initial weights, uniform in +-sqrt(6 / (D + H + 1)), are drawn
         from ``torch.Generator().manual_seed(seed)``; biases start at zero.
 
-    Parameters: ``weight_param`` (H, P) and ``bias`` (H,), plus
+    Parameters: ``weight_param`` (H, D) and ``bias`` (H,), plus
     ``decoder_bias`` (D,) when enabled.  ``weight`` is the (H, D) matrix the
-    encoder and decoder use: ``weight_param`` itself (P = D), or with
-    ``share_filters`` its columns gathered by ``tie_index`` (P = modalities *
-    size * size).
+    encoder and decoder use: ``weight_param`` itself, or with
+    ``share_filters`` the shared units' rows gathered by ``tie_index`` (their
+    columns of the second shared modality are unused and stay 0).
+
+    Raises ValueError for a bad size, decoder, coefficient, penalty name or
+    sharing layout.
 
     >>> ae = SparseAutoencoder(8, 3, groups=[0] * 4 + [1] * 4, seed=0)
     >>> x = torch.zeros(5, 8)
@@ -274,6 +355,10 @@ class SparseAutoencoder(nn.Module):
     (torch.Size([5, 3]), torch.Size([5, 8]))
     >>> sorted(name for name, _ in ae.named_parameters())
     ['bias', 'weight_param']
+    >>> wang = SparseAutoencoder(6, 4, groups=[0, 0, 1, 1, 2, 2], share_filters=True, seed=0)
+    >>> w = wang.weight.detach()
+    >>> bool(torch.equal(w[:2, 0:2], w[:2, 2:4])), bool(torch.equal(w[2:, 0:2], w[2:, 2:4]))  # 2 of 4 shared
+    (True, False)
     """
 
     def __init__(
@@ -288,10 +373,14 @@ class SparseAutoencoder(nn.Module):
         sparsity: float = 3.0,
         weight_decay_l1: float = 1e-3,
         structured: bool = True,
-        structured_weight: float = 0.01,
+        penalty: str = "lenz",
+        structured_weight: float | None = None,
+        l0_scale: float = L0_SCALE,
         sharpness: float = 2000.0,
         modality_weights: Sequence[float] | None = None,
         share_filters: bool = False,
+        n_shared: int | None = None,
+        shared_modalities: Sequence[int] = (0, 1),
         patch_size: int | None = None,
         eps: float = 1e-6,
         seed: int = 0,
@@ -302,18 +391,25 @@ class SparseAutoencoder(nn.Module):
                 raise ValueError(f"{name}: expected an int >= 1, got {v!r}")
         if decoder not in ("linear", "sigmoid"):
             raise ValueError(f"decoder: expected 'linear' or 'sigmoid', got {decoder!r}")
+        if penalty not in PENALTIES:
+            raise ValueError(f"penalty: expected one of {PENALTIES}, got {penalty!r}")
+        if structured_weight is None:
+            structured_weight = STRUCTURED_WEIGHT[penalty]
         for name, v in (("sparsity", sparsity), ("weight_decay_l1", weight_decay_l1),
                         ("structured_weight", structured_weight), ("eps", eps)):
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"{name}: expected a finite number >= 0, got {v!r}")
-        if not (isinstance(sharpness, (int, float)) and math.isfinite(sharpness) and sharpness > 0):
-            raise ValueError(f"sharpness: expected a positive number, got {sharpness!r}")
+        for name, v in (("sharpness", sharpness), ("l0_scale", l0_scale)):
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name}: expected a positive number, got {v!r}")
         self.n_in, self.n_hidden = int(n_in), int(n_hidden)
         self.decoder = decoder
         self.sparsity = float(sparsity)
         self.weight_decay_l1 = float(weight_decay_l1)
         self.structured = bool(structured)
+        self.penalty = penalty
         self.structured_weight = float(structured_weight)
+        self.l0_scale = float(l0_scale)
         self.sharpness = float(sharpness)
         self.eps = float(eps)
         self.share_filters = bool(share_filters)
@@ -328,23 +424,35 @@ class SparseAutoencoder(nn.Module):
                 raise ValueError(f"modality_names: {len(modality_names)} names for {n_mod} modalities")
         self.modality_names = modality_names
         if modality_weights is not None:
+            if penalty != "weighted_l1":
+                raise ValueError("modality_weights: only penalty='weighted_l1' weights the modalities")
             modality_weights = [float(w) for w in modality_weights]
             if len(modality_weights) != n_mod:
                 raise ValueError(f"modality_weights: {len(modality_weights)} weights for {n_mod} modalities")
         self.modality_weights = modality_weights
 
+        self.shared_modalities = tuple(int(m) for m in shared_modalities) if self.share_filters else None
         if self.share_filters:
-            if g is None or self.patch_size is None:
-                raise ValueError("share_filters: needs groups and patch_size")
-            index, n_free = _tie_index(g, self.patch_size)
+            if g is None:
+                raise ValueError("share_filters: needs groups (the modality of each input)")
+            index = _wang_tie_index(g, self.shared_modalities)
+            n_shared = -(-self.n_hidden // 2) if n_shared is None else n_shared
+            if isinstance(n_shared, bool) or not isinstance(n_shared, (int, np.integer)) or not (
+                    0 <= n_shared <= self.n_hidden):
+                raise ValueError(f"n_shared: expected an int in [0, {self.n_hidden}], got {n_shared!r}")
+            self.n_shared = int(n_shared)
             self.register_buffer("tie_index", torch.from_numpy(index), persistent=False)
         else:
+            self.n_shared = 0
             self.register_buffer("tie_index", None, persistent=False)
-            n_free = self.n_in
 
         gen = torch.Generator().manual_seed(int(seed))
         r = _init_range(self)
-        self.weight_param = nn.Parameter((torch.rand(self.n_hidden, n_free, generator=gen) * 2 - 1) * r)
+        w0 = (torch.rand(self.n_hidden, self.n_in, generator=gen) * 2 - 1) * r
+        if self.tie_index is not None:  # the shared units' unused columns: 0, so the state reads plainly
+            unused = self.tie_index != torch.arange(self.n_in)
+            w0[: self.n_shared, unused] = 0.0
+        self.weight_param = nn.Parameter(w0)
         self.bias = nn.Parameter(torch.zeros(self.n_hidden))
         use_c = decoder == "sigmoid" if decoder_bias is None else bool(decoder_bias)
         self.decoder_bias = nn.Parameter(torch.zeros(self.n_in)) if use_c else None
@@ -354,9 +462,11 @@ class SparseAutoencoder(nn.Module):
     @property
     def weight(self) -> torch.Tensor:
         """(H, D) weights: row j is hidden unit j's filter over the D inputs."""
-        if self.tie_index is None:
+        if self.tie_index is None or self.n_shared == 0:
             return self.weight_param
-        return self.weight_param[:, self.tie_index]
+        # Wang's shared filters: a shared unit reads its second shared modality through the first's weights
+        shared = self.weight_param[: self.n_shared][:, self.tie_index]
+        return torch.cat([shared, self.weight_param[self.n_shared:]], dim=0)
 
     def encode(self, x: torch.Tensor) -> torch.Tensor:
         """(N, D) inputs -> (N, H) sigmoid activations in (0, 1)."""
@@ -407,7 +517,8 @@ class SparseAutoencoder(nn.Module):
         out = {"weight_l1": (self.weight_decay_l1 / self.n_in) * smoothed_l1(w, self.eps)}
         if self.structured and self.groups is not None:
             out["structured"] = (self.structured_weight / self.n_in) * structured_penalty(
-                w, self.groups, self.sharpness, self.eps, self.modality_weights)
+                w, self.groups, self.sharpness, self.eps, self.modality_weights, penalty=self.penalty,
+                l0_scale=self.l0_scale)
         else:
             out["structured"] = w.new_zeros(())
         return out
@@ -423,15 +534,18 @@ class SparseAutoencoder(nn.Module):
             "modality_names": None if self.modality_names is None else list(self.modality_names),
             "sparsity": self.sparsity,
             "weight_decay_l1": self.weight_decay_l1, "structured": self.structured,
-            "structured_weight": self.structured_weight, "sharpness": self.sharpness,
+            "penalty": self.penalty, "structured_weight": self.structured_weight, "l0_scale": self.l0_scale,
+            "sharpness": self.sharpness,
             "modality_weights": None if self.modality_weights is None else list(self.modality_weights),
-            "share_filters": self.share_filters,
+            "share_filters": self.share_filters, "n_shared": self.n_shared,
+            "shared_modalities": None if self.shared_modalities is None else list(self.shared_modalities),
             "patch_size": self.patch_size, "eps": self.eps,
         }
 
     def extra_repr(self) -> str:
         return (f"n_in={self.n_in}, n_hidden={self.n_hidden}, decoder={self.decoder!r}, "
-                f"structured={self.structured and self.groups is not None}, share_filters={self.share_filters}")
+                f"structured={self.structured and self.groups is not None}, penalty={self.penalty!r}, "
+                f"share_filters={self.share_filters}, n_shared={self.n_shared}")
 
 
 # --------------------------------------------------------------------------
@@ -495,12 +609,16 @@ def pretrain_stack(
     epochs: int = 20,
     seed: int = 0,
     structured: bool = True,
+    penalty: str = "lenz",
     sparsity: float = 3.0,
     upper_sparsity: float = 0.3,
     weight_decay_l1: float = 1e-3,
-    structured_weight: float = 0.01,
+    structured_weight: float | None = None,
+    l0_scale: float = L0_SCALE,
     sharpness: float = 2000.0,
     share_filters: bool = False,
+    n_shared: int | None = None,
+    shared_modalities: Sequence[int] = (0, 1),
     patch_size: int | None = None,
     modality_names: Sequence[str] | None = None,
     optimizer: str = "adam",
@@ -515,20 +633,23 @@ def pretrain_stack(
     No labels are used (Lenz, like Wang, pre-trains on unlabelled patches).
     sizes: hidden units per layer, e.g. ``SIZES['small']`` = (50, 50).
     Layer 1 has a linear decoder on X with the masked error, the structured
-    penalty (``structured=True``) and optionally Wang's shared filters
-    (``share_filters``, needs ``patch_size``); each later layer is trained on
+    penalty (``structured=True``; ``penalty`` 'lenz', Lenz's form, or
+    'weighted_l1', ours) and optionally Wang's shared filters
+    (``share_filters``, ``n_shared``, ``shared_modalities``: colour and depth
+    XYZ of Wang's channels); each later layer is trained on
     the codes of the one below, with a sigmoid decoder with bias, the sparsity
     and L1 weight penalties and no structured one.  patch_size: the patch
-    side, needed by ``share_filters`` and recorded on layer 1 for
-    :func:`first_layer_filters`; modality_names: recorded on layer 1.
+    side, recorded on layer 1 for :func:`first_layer_filters`;
+    modality_names: recorded on layer 1.
     sparsity: the activation penalty of layer 1 (Lenz's lambda = 3);
     upper_sparsity: that of every later layer.  Its inputs are codes in
     (0, 1) whose per-feature variance is about 0.2, not 1, so the same
     lambda would switch it off: on the tiny set's patches, lambda = 3 left
     layer 2's mean activation at 0.001 (every unit dead, its reconstruction
     no better than the mean), 0.3 left it at 0.11 with a 5 times smaller
-    reconstruction error.  weight_decay_l1, structured_weight, sharpness:
-    see :class:`SparseAutoencoder` (the structured penalty is for layer 1).
+    reconstruction error.  weight_decay_l1, structured_weight (None: the
+    form's default), l0_scale, sharpness: see :class:`SparseAutoencoder`
+    (the structured penalty is for layer 1).
     epochs: passes over the data per layer.
     optimizer: ``'adam'`` (default: minibatches of ``batch_size``; 10,000
         patches of D = 4032 into 50 units take one to three seconds per
@@ -578,8 +699,10 @@ def pretrain_stack(
             groups=groups if first else None,
             modality_names=modality_names if first else None,
             sparsity=sparsity if first else upper_sparsity, weight_decay_l1=weight_decay_l1,
-            structured=structured and first, structured_weight=structured_weight, sharpness=sharpness,
-            share_filters=share_filters and first, patch_size=patch_size if first else None,
+            structured=structured and first, penalty=penalty, structured_weight=structured_weight,
+            l0_scale=l0_scale, sharpness=sharpness,
+            share_filters=share_filters and first, n_shared=n_shared, shared_modalities=shared_modalities,
+            patch_size=patch_size if first else None,
             seed=_layer_seed(seed, layer),
         )
         data = (inputs, v) if (first and v is not None) else (inputs,)

@@ -48,7 +48,7 @@ from course_lib.lenz.detector import LenzDetector
 from course_lib.lenz.patches import extract_patches, modality_names, sample_channels
 from course_lib.lenz.rectangles import training_rectangles, unlabelled_rectangles
 from course_lib.lenz.search import DEFAULT_HEIGHTS_PX, DEFAULT_WIDTHS_PX, grasp_size_grid
-from course_lib.lenz.ssae import SIZES, SparseAutoencoder, pretrain_stack
+from course_lib.lenz.ssae import PENALTIES, SIZES, SparseAutoencoder, pretrain_stack
 from course_lib.lenz.scorer import GraspScorer, fine_tune
 from course_lib.lenz.whitening import WhiteningStats, feature_groups, fit_whitening, whiten
 
@@ -103,6 +103,8 @@ class LenzRecipe:
     large_sizes: Sequence[int] = SIZES["large"]
     pretrain: bool = True
     structured: bool = True
+    penalty: str = "lenz"
+    share_filters: bool | None = None
     mask_scaling: bool = True
     n_random: int = 48
     n_jitter: int = 2
@@ -122,6 +124,13 @@ class LenzRecipe:
     def __post_init__(self):
         if self.kind not in ("lenz", "wang"):
             raise ValueError(f"kind: expected 'lenz' or 'wang', got {self.kind!r}")
+        if self.penalty not in PENALTIES:
+            raise ValueError(f"penalty: expected one of {PENALTIES}, got {self.penalty!r}")
+        if self.share_filters is None:  # Wang's colour-depth sharing for Wang's channels, none for Lenz's
+            object.__setattr__(self, "share_filters", self.kind == "wang")
+        elif self.share_filters and self.kind != "wang":
+            raise ValueError("share_filters: Wang's colour-depth filters need kind='wang' (RGB and XYZ, 3 channels "
+                             "each); Lenz's depth and YUV differ in size")
 
 
 @dataclass
@@ -239,14 +248,16 @@ def fit_pretraining_whitening(patch_set: PatchSet, recipe: LenzRecipe) -> tuple[
     return stats, pool
 
 
-def _random_stack(n_in: int, sizes, groups, structured: bool, patch_size: int, names, seed: int):
+def _random_stack(n_in: int, sizes, groups, recipe: LenzRecipe, names, seed: int):
     """Layers built as ``pretrain_stack`` builds them, left at their random initial weights."""
     layers, d = [], n_in
     for i, h in enumerate(sizes):
         first = i == 0
         layers.append(SparseAutoencoder(d, int(h), decoder="linear" if first else "sigmoid",
                                         groups=groups if first else None, modality_names=names if first else None,
-                                        structured=structured and first, patch_size=patch_size if first else None,
+                                        structured=recipe.structured and first, penalty=recipe.penalty,
+                                        share_filters=bool(recipe.share_filters) and first,
+                                        patch_size=recipe.size if first else None,
                                         seed=int(np.random.SeedSequence([seed, i]).generate_state(1)[0])))
         d = int(h)
     return layers
@@ -262,11 +273,11 @@ def pretrain_networks(X_pool, V_pool, stats: WhiteningStats, recipe: LenzRecipe)
         if recipe.pretrain:
             stacks[net] = pretrain_stack(X_pool, V_pool, groups, sizes=sizes, epochs=recipe.pretrain_epochs,
                                          seed=derived_seed(recipe.seed, 2, j), structured=recipe.structured,
+                                         penalty=recipe.penalty, share_filters=bool(recipe.share_filters),
                                          patch_size=recipe.size, modality_names=names,
                                          batch_size=recipe.batch_size, progress=recipe.progress)
         else:
-            stacks[net] = _random_stack(X_pool.shape[1], sizes, groups, recipe.structured, recipe.size, names,
-                                        derived_seed(recipe.seed, 2, j))
+            stacks[net] = _random_stack(X_pool.shape[1], sizes, groups, recipe, names, derived_seed(recipe.seed, 2, j))
     return stacks
 
 
@@ -362,7 +373,8 @@ def _training_info(recipe: LenzRecipe, n_scenes: int, y_lab, n_hard: int, n_pool
     return {
         "kind": recipe.kind, "size": int(recipe.size), "small_sizes": [int(v) for v in recipe.small_sizes],
         "large_sizes": [int(v) for v in recipe.large_sizes], "pretrain": bool(recipe.pretrain),
-        "structured": bool(recipe.structured), "mask_scaling": bool(recipe.mask_scaling), "seed": int(recipe.seed),
+        "structured": bool(recipe.structured), "penalty": recipe.penalty,
+        "share_filters": bool(recipe.share_filters), "mask_scaling": bool(recipe.mask_scaling), "seed": int(recipe.seed),
         "n_train_scenes": int(n_scenes), "n_positive": int((y_lab == 1).sum()), "n_negative": int((y_lab == 0).sum()),
         "n_hard_negative": int(n_hard), "n_pretrain_patches": int(n_pool),
         "pretrain_epochs": int(recipe.pretrain_epochs), "finetune_epochs": int(recipe.finetune_epochs),
@@ -388,6 +400,8 @@ def train_lenz(
     large_sizes: Sequence[int] = LenzRecipe.large_sizes,
     pretrain: bool = LenzRecipe.pretrain,
     structured: bool = LenzRecipe.structured,
+    penalty: str = LenzRecipe.penalty,
+    share_filters: bool | None = LenzRecipe.share_filters,
     mask_scaling: bool = LenzRecipe.mask_scaling,
     n_random: int = LenzRecipe.n_random,
     n_jitter: int = LenzRecipe.n_jitter,
@@ -420,8 +434,13 @@ def train_lenz(
     and 200/200).
     pretrain: SSAE pre-training (False: both stacks keep their random
     initial weights and are only fine-tuned, the ablation).  structured:
-    Lenz's multimodal group penalty on the first layer (pre-training and
-    fine-tuning).  mask_scaling: the whitening's visible-fraction scaling.
+    the multimodal group penalty on the first layer (pre-training and
+    fine-tuning); penalty: its form, ``'lenz'`` (Lenz 2015's smooth L0 of
+    each modality's largest weight, the default) or ``'weighted_l1'``
+    (GraspLab's own size-weighted L1 of it; ``course_lib.lenz.ssae``).
+    share_filters: Wang's colour-depth shared first-layer filters (None:
+    on for ``kind='wang'``, off for ``'lenz'``; True needs ``'wang'``).
+    mask_scaling: the whitening's visible-fraction scaling.
 
     Data, per training scene (seeded by ``(seed, scene position)``):
     labelled rectangles from ``training_rectangles`` (the positives,
@@ -447,14 +466,16 @@ def train_lenz(
     log: a callable taking a str (e.g. ``print``) for progress notes.
     Returns the detector; ``detector.info`` records the settings, the patch
     counts, the seconds each stage took and the validation figures.
-    Raises ValueError for no samples, no positive grasp or a bad ``kind``.
+    Raises ValueError for no samples, no positive grasp, a bad ``kind`` or
+    ``penalty``, or ``share_filters=True`` with ``kind='lenz'``.
 
     Cheap settings for a smoke test (a few seconds on one core): ``size=12,
     small_sizes=(8, 8), large_sizes=(8, 8), pretrain_epochs=1,
     finetune_epochs=1, n_random=12, n_unlabelled=4``, two to four scenes.
     """
     recipe = LenzRecipe(kind=kind, size=size, small_sizes=small_sizes, large_sizes=large_sizes, pretrain=pretrain,
-                        structured=structured, mask_scaling=mask_scaling, n_random=n_random, n_jitter=n_jitter,
+                        structured=structured, penalty=penalty, share_filters=share_filters,
+                        mask_scaling=mask_scaling, n_random=n_random, n_jitter=n_jitter,
                         near_misses=near_misses, n_unlabelled=n_unlabelled,
                         max_pretrain_patches=max_pretrain_patches, pretrain_epochs=pretrain_epochs,
                         finetune_epochs=finetune_epochs, hard_negative_rounds=hard_negative_rounds,
