@@ -3,11 +3,14 @@
 ``build`` writes ``<out_dir>/manifest.json`` before it writes anything else
 and rewrites it when it is done.  Its fields (JSON, in this order):
 
-* ``generator``: ``"course_lib.datasets.synthetic"`` and ``version``: 1 --
-  the format marker.  A folder is a GraspLab build exactly when its
-  manifest.json carries this generator (``is_grasplab_manifest``); only such
-  a folder may be replaced with ``overwrite=True``.
-* ``size`` ('tiny', 'small', 'full' or the count as a string), ``n`` (scenes),
+* ``generator``: ``"course_lib.datasets.synthetic"`` (``GENERATOR``) and
+  ``version``: 1 -- the format marker.  A folder is a GraspLab build exactly
+  when its manifest.json carries this generator (``is_grasplab_manifest``);
+  only such a folder may be replaced with ``overwrite=True``.  This module
+  is the one place readers take the marker from (``GENERATOR``,
+  ``is_grasplab_manifest``, ``is_complete``): the loaders' check of a build
+  (``datasets._fileio``) imports it from here rather than keep a copy.
+* ``size`` ('tiny', 'small', 'full', 'test' or the count as a string), ``n`` (scenes),
   ``seed``, ``seed_rule``, ``shape`` [H, W], ``layout``;
 * ``status``: ``"incomplete"`` from the moment the build starts writing
   until its last file is in place, then ``"complete"`` (``is_complete``).  A
@@ -16,7 +19,9 @@ and rewrites it when it is done.  Its fields (JSON, in this order):
   finishes it;
 * ``scenes``: one entry per scene (index, seed, light, shadows);
 * ``sequences``: one entry per event sequence (index, seed, light, shadows,
-  n_frames, emulator, path), and ``sequence_rule`` when there are any.
+  n_frames, emulator, path), and ``sequence_rule`` when there are any;
+* ``with_positive`` (the 'test' set only, once complete): how many of its
+  scenes have a positive grasp.
 """
 
 from __future__ import annotations
@@ -27,7 +32,7 @@ from pathlib import Path
 
 from course_lib.datasets.synthetic.scene import GENERATOR
 
-__all__ = ["MANIFEST", "COMPLETE", "INCOMPLETE", "read_manifest", "is_grasplab_manifest", "is_complete",
+__all__ = ["MANIFEST", "GENERATOR", "COMPLETE", "INCOMPLETE", "read_manifest", "is_grasplab_manifest", "is_complete",
            "write_manifest", "with_status"]
 
 MANIFEST = "manifest.json"
