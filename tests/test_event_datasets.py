@@ -173,6 +173,23 @@ def test_event_sequence_frames_and_events():
         sy.render_event_sequence(8, rgb_rate_hz=2000)
 
 
+def test_every_sequence_event_falls_in_a_frame_window(tmp_path):
+    """Windows are half-open, [t_{j-1}, t_j) with t_0 = 0, as load_sequence cuts them, so an event stamped at
+    exactly the last frame's time would be in no window.  Heavy shot noise on a small sensor puts some noise
+    events at exactly each frame time (rounded up from the interval's last half microsecond): the sequence
+    must leave out the ones at the last frame, and every event it keeps is in exactly one window."""
+    emu = DVSEmulator.from_preset("davis346", shot_noise_rate_hz=2000.0)
+    q = sy.render_event_sequence(5, n_rgb_frames=2, emulator=emu, shape=(60, 80))
+    ev, t = q["events"], q["rgb_t_us"]
+    assert np.count_nonzero(ev["t"] == t[0]) > 0  # frame times do get events: they open the next window
+    assert ev["t"].min() >= 0 and ev["t"].max() < t[-1]
+    out = neurograsp.save_sequence(tmp_path / "seq", q["rgb_frames"], t, q["labels"], ev, depth=q["depth"],
+                                   K=q["K"], sensor_size=q["sensor_size"])
+    windows = list(neurograsp.load_sequence(out))
+    assert [s["t_window_us"] for s in windows] == [(0, int(t[0])), (int(t[0]), int(t[1]))]
+    assert sum(len(s["events"]) for s in windows) == len(ev)
+
+
 # --------------------------------------------------------------------------
 # build with sequences
 

@@ -163,7 +163,7 @@ def render_event_sample(seed: int, light: str = "light", *, window_ms: float = E
     >>> s = render_event_sample(2)
     >>> s["rgb"].shape, s["t_window_us"], s["meta"]["sensor_size"]
     ((260, 346, 3), (10000, 43000), (260, 346))
-    >>> bool(np.all((s["events"]["t"] > 10000) & (s["events"]["t"] <= 43000)))
+    >>> bool(np.all((s["events"]["t"] >= 10000) & (s["events"]["t"] < 43000)))
     True
     """
     seed = check_seed(seed)
@@ -197,8 +197,14 @@ def render_event_sequence(seed: int, light: str = "light", *, n_rgb_frames: int 
     The emulation starts at t = 0 (the emulator's first frame) and runs to
     the last RGB frame; the RGB frames are at j / rgb_rate_hz for j = 1 ..
     ``n_rgb_frames`` (on the nearest rendered frame), so each has a full
-    frame period of events before it: frame j's window is
-    t_{j-1} < t <= t_j (t_0 = 0), as ``neurograsp.load_sequence`` cuts it.
+    frame period of events before it: frame j's window is half-open,
+    t_{j-1} <= t < t_j (t_0 = 0), as ``neurograsp.load_sequence`` cuts it.
+    An event stamped at exactly t_j belongs to frame j + 1's window, so the
+    stream ends before the last frame: the events the emulator stamps at
+    exactly ``rgb_t_us[-1]`` (crossings in its last half microsecond,
+    rounded up, and shot noise) would be in no window and are left out.
+    (GraspLab's choice; the alternative, a closed last window, would make
+    the last frame the only one whose window includes its own time.)
 
     Returns a dict ready for ``neurograsp.save_sequence``:
 
@@ -207,7 +213,8 @@ def render_event_sequence(seed: int, light: str = "light", *, n_rgb_frames: int 
       (F, H, W) uint16;
     * ``labels``: F arrays (M_f, 5) of positive grasps, ``neg_labels``: F
       arrays of negatives, ``objects_per_frame``: F lists of object dicts;
-    * ``events``: every event, ``EVENT_DTYPE`` sorted, 0 < t <= rgb_t_us[-1];
+    * ``events``: the events of all the windows, ``EVENT_DTYPE`` sorted,
+      0 <= t < rgb_t_us[-1];
     * ``K`` 3x3, ``sensor_size`` (H, W);
     * ``meta``: render_event_sample's meta at t = 0 (``camera_C`` the
       start) plus ``rgb_rate_hz`` and ``duration_s``.
@@ -230,6 +237,7 @@ def render_event_sequence(seed: int, light: str = "light", *, n_rgb_frames: int 
     scene, speed, direction, velocity = moving_scene(seed, n_steps / rate_hz, speed_mm_s, direction_deg, light,
                                                      shadows, size, shape, scene_options, EVENT_SPEED_MM_S)
     ev, t_us, samples = emulate_motion(scene, velocity, rate_hz, n_steps, rgb_steps, emu)
+    ev = window_events(ev, 0, int(t_us[n_steps]))  # half-open: what the frame windows tile
     meta = motion_meta(scene, scene.C0, speed, direction, velocity, rate_hz, emu_meta)
     meta.update(rgb_rate_hz=float(rgb_rate_hz), duration_s=n_steps / rate_hz)
     return {
