@@ -358,7 +358,8 @@ def _evaluate_synthetic(args: argparse.Namespace) -> int:
     result = metrics.evaluate(preds, samples, top_k=args.top_k, criterion=args.criterion)
     print(f"top-{args.top_k} accuracy ({args.criterion}): {result['accuracy']:.3f}  ({result['n_correct']}/{result['n_images']})")
     print(metrics.format_curve(result))
-    where = f"{args.split} split (seed {args.seed}) {_set_seed(ds)}".strip()
+    set_seed = _set_seed(ds)
+    where = f"{args.split} split (split seed {args.seed}" + (f", set {set_seed})" if set_seed else ")")
     rows = [(where, args.model, _accuracies(args, preds, samples))]
     if baseline is not None:
         rows.append((where, args.baseline, _accuracies(args, _predict_all(baseline, samples, args.baseline, False), samples)))
@@ -369,7 +370,7 @@ def _evaluate_synthetic(args: argparse.Namespace) -> int:
         print(f"fresh-seed test set ({fresh.root}, {_set_seed(fresh) or 'seed unknown'}): {len(test)} scenes with a "
               f"positive grasp scored ({n_out} without one left out); no training or validation set uses its seed")
         if test:
-            name = f"fresh test set ({_set_seed(fresh) or 'test'})"
+            name = f"fresh test set (set {_set_seed(fresh) or 'seed unknown'})"
             rows.append((name, args.model, _accuracies(args, _predict_all(detector, test, "fresh " + args.model,
                                                                           not args.no_progress), test)))
             if baseline is not None:

@@ -215,3 +215,128 @@ def test_evaluate_lenz_without_a_checkpoint_names_the_path(tmp_path, capsys):
     missing = tmp_path / "none.pt"
     assert main(["evaluate", "--data", "tiny", "--model", "lenz", "--checkpoint", str(missing)]) == 2
     assert "none.pt" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- issue 10: evaluate's new reports
+
+
+def _table_row(out: str, where: str, model: str) -> list[float]:
+    """The accuracies of the summary table's row for (set, model)."""
+    for line in out.splitlines():
+        parts = line.split()
+        if line.strip().startswith(where) and model in parts:
+            return [float(v) for v in parts[parts.index(model) + 2:]]
+    raise AssertionError(f"no row {where!r} / {model!r} in:\n{out}")
+
+
+def test_evaluate_prints_top1_at_iou_025_and_035_with_mask_pca_beside(capsys):
+    """The summary table has the two thresholds outside checks use, for the model and the mask_pca rule."""
+    assert main(["evaluate", "--data", "tiny", "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert re.search(r"scenes\s+IoU > 0\.25\s+IoU > 0\.35", out)
+    centre = _table_row(out, "test split (split seed 0, set seed 0)", "mask_centre")
+    pca = _table_row(out, "test split (split seed 0, set seed 0)", "mask_pca")
+    assert len(centre) == len(pca) == 2 and all(0 <= v <= 1 for v in centre + pca)
+    assert centre[1] <= centre[0] and pca[1] <= pca[0]  # a stricter IoU never scores more
+    assert main(["evaluate", "--data", "tiny", "--baseline", "none", "--iou", "0.3", "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "mask_pca" not in out and re.search(r"IoU > 0\.30", out)
+
+
+def test_evaluate_mask_pca_model(capsys):
+    assert main(["evaluate", "--data", "tiny", "--model", "mask_pca", "--split", "all", "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "evaluating 'mask_pca'" in out and re.search(r"top-1 accuracy \(jaccard\): [0-9.]+", out)
+    assert len(_table_row(out, "all split (split seed 0", "mask_pca")) == 2
+
+
+def test_evaluate_reports_the_fresh_test_set_beside_the_split(monkeypatch, capsys):
+    """--fresh on scores datasets.ensure('test') too (here a stand-in: the tiny set itself, built from seed 0),
+    counting only scenes with a positive grasp, and prints its seed beside the split's."""
+    from course_lib import datasets
+
+    calls = []
+
+    def fake_ensure(name, progress=True, split=None):
+        calls.append((name, progress))
+        return datasets.load("tiny")
+
+    monkeypatch.setattr(datasets, "ensure", fake_ensure, raising=False)
+    assert main(["evaluate", "--data", "tiny", "--fresh", "on", "--fresh-scenes", "5", "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert calls == [("test", False)]
+    assert "fresh-seed test set" in out and "5 scenes with a positive grasp scored" in out
+    assert "test split (split seed 0, set seed 0)" in out  # the split seed and the set's build seed
+    row = _table_row(out, "fresh test set (set seed 0)", "mask_centre")
+    assert len(row) == 2
+    assert len(_table_row(out, "fresh test set (set seed 0)", "mask_pca")) == 2
+    calls.clear()
+    assert main(["evaluate", "--data", "tiny", "--no-progress"]) == 0  # auto: not for tiny
+    assert calls == [] and "fresh" not in capsys.readouterr().out
+
+
+def test_evaluate_on_a_jacquard_folder(tmp_path, capsys):
+    """A real-layout Jacquard folder: found by its file names, cropped to 256 x 192 and resized to the
+    synthetic 260 x 346, K (Jacquard's assumed camera) mapped and printed.  mask_pca's rule fits these bars'
+    labels (across the bar at its centre), so it scores every scene; the old CLI could not read the folder."""
+    from real_folders import write_jacquard
+
+    write_jacquard(tmp_path, n_models=2, per_model=2, shape=(256, 256))
+    assert main(["evaluate", "--data", str(tmp_path), "--model", "mask_pca", "--baseline", "mask_centre",
+                 "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "jacquard folder" in out and "all 4 images" in out
+    assert "box (x0, y0, w, h) = (0, 32, 256, 192) of 256 x 256" in out
+    assert "resized to 260 x 346 (synthetic_default geometry" in out
+    assert "K: jacquard_assumed_60deg" in out
+    assert _table_row(out, "jacquard", "mask_pca") == [1.0, 1.0]
+    assert len(_table_row(out, "jacquard", "mask_centre")) == 2
+    assert main(["evaluate", "--data", str(tmp_path), "--jacquard-depth", "stereo", "--fold", "1", "--folds", "2",
+                 "--fold-by", "object", "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "fold 1 of 2 (object-wise, seed 0): 2 test images" in out
+
+
+def test_evaluate_lenz_on_a_jacquard_folder(tmp_path, capsys):
+    """The shipped Lenz detector runs on a 1024 x 1024 Jacquard scene brought to its 260 x 346 geometry."""
+    from real_folders import write_jacquard
+
+    write_jacquard(tmp_path, n_models=1, per_model=1, shape=(1024, 1024))
+    assert main(["evaluate", "--data", str(tmp_path), "--model", "lenz", "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "box (x0, y0, w, h) = (0, 127, 1024, 769) of 1024 x 1024" in out
+    assert len(_table_row(out, "jacquard", "lenz")) == 2 and len(_table_row(out, "jacquard", "mask_pca")) == 2
+
+
+def test_evaluate_on_a_cornell_folder_with_its_folds(tmp_path, capsys):
+    """A real-layout Cornell copy (point clouds, GG-CNN range TIFFs, z.txt, no meta.json): depth from the point
+    cloud, K fitted to it, and image- or object-wise folds of splits."""
+    from real_folders import write_cornell
+
+    write_cornell(tmp_path)
+    assert main(["evaluate", "--data", str(tmp_path), "--model", "mask_pca", "--fold", "0", "--folds", "3",
+                 "--fold-by", "object", "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "cornell folder" in out and "fold 0 of 3 (object-wise, seed 0): 2 test images" in out
+    assert "K: pointcloud_fit (fx 70.0, fy 70.0, cx 31.5, cy 23.5)" in out and "depth from pointcloud" in out
+    assert len(_table_row(out, "cornell", "mask_pca")) == 2
+    assert main(["evaluate", "--data", str(tmp_path), "--fold", "2", "--folds", "3", "--no-progress"]) == 0
+    assert "fold 2 of 3 (image-wise, seed 0): 2 test images" in capsys.readouterr().out
+
+
+def test_evaluate_folder_errors_name_the_argument(tmp_path, capsys):
+    from real_folders import write_cornell
+
+    write_cornell(tmp_path / "c", n=3)
+    assert main(["evaluate", "--data", str(tmp_path / "c"), "--fold", "3", "--folds", "3"]) == 2
+    assert "--fold: 3 is not one of the 3 folds" in capsys.readouterr().err
+    (tmp_path / "c" / "z.txt").unlink()
+    assert main(["evaluate", "--data", str(tmp_path / "c"), "--fold", "0", "--folds", "3", "--fold-by", "object"]) == 2
+    assert "z.txt" in capsys.readouterr().err
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "empty" / "notes.txt").write_text("x")
+    assert main(["evaluate", "--data", str(tmp_path / "empty")]) == 2
+    err = capsys.readouterr().err
+    assert "--data" in err and "Jacquard" in err and "Cornell" in err
+    assert main(["evaluate", "--data", "tiny", "--iou", "0.25,2"]) == 2
+    assert "--iou" in capsys.readouterr().err

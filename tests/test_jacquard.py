@@ -181,3 +181,46 @@ def test_load_sample_depth_rule(tmp_path):
             continue
         with pytest.raises(ValueError, match=rf"2_q_{kind}_depth\.tiff: depth .* at \(row 3, col 3\).*0 <= d <= 10\.0 m"):
             jacquard.load_sample(prefix, depth=kind)
+
+
+# --------------------------------------------------------------------------- a folder of scenes (issue 10)
+
+
+def test_jacquard_dataset_over_a_real_layout_folder(tmp_path):
+    """Scenes found at any depth in sorted order, one object each, model ids for object-wise folds, K recorded."""
+    from real_folders import write_jacquard
+
+    prefixes = write_jacquard(tmp_path, n_models=2, per_model=2, shape=(64, 64))
+    (tmp_path / "notes_grasps.txt").write_text("")  # a grasps file without its RGB is not a scene
+    ds = jacquard.JacquardDataset(tmp_path)
+    assert len(ds) == 4 and ds.prefixes == sorted(prefixes)
+    assert ds.object_ids() == ["00a1b2c3d4", "00a1b2c3d4", "01a1b2c3d4", "01a1b2c3d4"]
+    s = ds[2]
+    assert s["meta"]["K_source"] == jacquard.K_SOURCE and np.array_equal(s["K"], jacquard.JACQUARD_K)
+    assert len(s["objects"]) == 1 and len(s["grasps"]) == 5
+    st = jacquard.JacquardDataset(tmp_path, split=[3, 1], depth="stereo")
+    assert len(st) == 2 and st[0]["meta"]["depth_missing"] == 9 and st.prefixes[0] == ds.prefixes[1]
+    with pytest.raises(ValueError, match="split"):
+        jacquard.JacquardDataset(tmp_path, split=[4])
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(FileNotFoundError, match="no Jacquard scenes"):
+        jacquard.JacquardDataset(tmp_path / "empty")
+
+
+def test_jacquard_sample_to_the_model_geometry_keeps_grasps_on_the_object(tmp_path):
+    """A 1024 x 1024 Jacquard scene to 260 x 346: the grasps' corners and the mask move together, K is A K."""
+    from course_lib.datasets import crop_resize
+    from real_folders import write_jacquard
+
+    (prefix,) = write_jacquard(tmp_path, n_models=1, per_model=1, shape=(1024, 1024))
+    s = jacquard.load_sample(prefix)
+    out = crop_resize.to_geometry(s, (260, 346))
+    box = out["meta"]["crop_resize"]["box"]
+    assert box == [0, 127, 1024, 769]
+    A = crop_resize.pixel_map(box, (260, 346))
+    np.testing.assert_allclose(out["K"], A @ jacquard.JACQUARD_K)
+    assert out["K"][0, 0] == pytest.approx(886.8 * 346 / 1024, rel=1e-3)  # about the synthetic 300 px
+    mask = out["objects"][0]["mask"]
+    for x, y in out["grasps"][:, :2]:
+        assert mask[int(round(y)), int(round(x))]
+    assert len(out["grasps"]) == len(s["grasps"])
