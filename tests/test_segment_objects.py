@@ -150,7 +150,7 @@ def test_pen_against_a_book_is_split(seed, camera_height_m, tilt_deg):
     seg_pen = max(segs, key=lambda g: _iou_valid(g.mask, pen["mask"], s["depth"] > 0))
     seg_book = max(segs, key=lambda g: _iou_valid(g.mask, book["mask"], s["depth"] > 0))
     assert seg_pen.graspable and seg_pen.reason == ""
-    assert not seg_book.graspable and seg_book.reason.startswith("short side 0.1")
+    assert not seg_book.graspable and re.fullmatch(r"narrowest span 0\.(09|1)\d* m > max opening 0\.08 m", seg_book.reason)
     assert len(_segment(s, split_touching=False)) == 1
 
 
@@ -164,7 +164,7 @@ def test_graspability_of_a_wide_box_a_flat_book_and_a_pen(seed, camera_height_m,
 
     The box's short side is 12 cm > 8 cm; the book is found (detected from
     3 mm) and reported as too flat; the pen is graspable.  Golden reasons:
-    "short side 0.12x m > max opening 0.08 m" and "height 0.x cm < 1 cm".
+    "narrowest span 0.12x m > max opening 0.08 m" and "height 0.x cm < 1 cm".
     """
     s = _scene(seed, WIDE_FLAT_PEN, camera_height_m, tilt_deg)
     segs = _segment(s)
@@ -173,7 +173,7 @@ def test_graspability_of_a_wide_box_a_flat_book_and_a_pen(seed, camera_height_m,
     assert len({id(box), id(book), id(pen)}) == 3
 
     assert not box.graspable
-    assert re.fullmatch(r"short side 0\.1[12]\d? m > max opening 0\.08 m", box.reason), box.reason
+    assert re.fullmatch(r"narrowest span 0\.1[12]\d? m > max opening 0\.08 m", box.reason), box.reason
     assert abs(box.short_side_m - 0.12) < 0.006 and abs(box.long_side_m - 0.15) < 0.006
 
     assert not book.graspable
@@ -191,29 +191,34 @@ def test_gripper_limits_are_arguments_and_reasons_add_up():
     assert not pen.graspable
     parts = pen.reason.split("; ")
     assert len(parts) == 2
-    assert re.fullmatch(r"short side 0\.01\d* m > max opening 0\.005 m", parts[0]), parts[0]
+    assert re.fullmatch(r"narrowest span 0\.0(09|1)\d* m > max opening 0\.005 m", parts[0]), parts[0]
     assert re.fullmatch(r"height 1\.\d cm < 2 cm", parts[1]), parts[1]
 
 
 def test_graspability_limits_are_exact():
-    """Each limit decides at its own value: a limit set 5 % to either side of the measured size flips the verdict.
+    """Each limit decides at its own value: a limit set to either side of the measured size flips the verdict.
 
     One 12 x 6 cm box, 4 cm tall (the plane given, so every call sees the same segment):
-    max_opening_m = 0.95 x its short side -> too wide, 1.05 x -> graspable (a limit
-    loosened to 1.2 x max_opening_m would call it graspable both times); the same for
-    min_opening_m (too narrow above 1.0 x) and min_height_m (too flat above 1.0 x).
+    max_opening_m = 0.95 x its narrowest span -> too wide, 1.05 x -> graspable (a limit
+    loosened to 1.2 x max_opening_m would call it graspable both times); min_opening_m at
+    0.95 x -> graspable, at 1.25 x -> too narrow (a grasp leaning up to about 20 deg from
+    across the box still has faces to hold, and spans 1/cos(20 deg) = 1.064 x as much, plus
+    the jaw's 1.8 cm times tan(20 deg) for the lean across the strip);
+    min_height_m at 0.95 / 1.05 x.
     """
     s = _scene(0, [dict(family="box", pose=(0.0, 0.0, 0.3), size_m=(0.12, 0.06), height_m=0.04)])
     plane = s["meta"]["table_plane"]
     (seg,) = _segment(s, plane=plane)
     assert seg.graspable and abs(seg.short_side_m - 0.06) < 0.006 and abs(seg.height_m - 0.04) < 0.004
-    short, height = seg.short_side_m, seg.height_m
-    cases = [("max_opening_m", short, "max opening", 0.95), ("min_opening_m", short, "min opening", 1.05),
-             ("min_height_m", height, "height", 1.05)]
-    for arg, size, words, bad in cases:
-        for factor in (0.95, 1.05):
+    assert abs(seg.span_m - seg.short_side_m) < 0.004
+    span, height = seg.span_m, seg.height_m
+    cases = [("max_opening_m", span, "max opening", (0.95, 1.05), 0.95),
+             ("min_opening_m", span, "min opening", (0.95, 1.25), 1.25),
+             ("min_height_m", height, "height", (0.95, 1.05), 1.05)]
+    for arg, size, words, factors, bad in cases:
+        for factor in factors:
             (g,) = _segment(s, plane=plane, **{arg: size * factor})
-            assert np.array_equal(g.mask, seg.mask) and g.short_side_m == short and g.height_m == height
+            assert np.array_equal(g.mask, seg.mask) and g.short_side_m == seg.short_side_m and g.height_m == height
             assert g.graspable == (factor != bad), (arg, factor, g.reason)
             assert (words in g.reason) == (factor == bad), (arg, factor, g.reason)
 
@@ -428,3 +433,100 @@ def test_render_scene_layout_rejects_bad_entries():
         _scene(0, [dict(family="box", pose=(0, 0, 0), colour="red")])
     with pytest.raises(ValueError, match="layout"):
         _scene(0, [])
+
+
+# --------------------------------------------------------------------------
+# graspability: does some grasp fit (issue 10), not the footprint rectangle's short side
+
+_CAM_M, _F_PX = 0.5, 300.0
+
+
+def _height_scene(shape_fn, top_m, seed=0, size=(260, 346)):
+    """A table seen straight down from 0.5 m (f = 300 px), with one object of height ``top_m`` where
+    ``shape_fn(x, y)`` (metres on the object's top, x right, y down, origin at the image centre) is True.
+    Depth is 0.5 - height plus 0.5 mm of seeded noise.  Returns (rgb, depth, K)."""
+    h, w = size
+    K = np.array([[_F_PX, 0, (w - 1) / 2], [0, _F_PX, (h - 1) / 2], [0, 0, 1.0]])
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+    scale = (_CAM_M - top_m) / _F_PX  # metres per pixel on the top
+    inside = shape_fn((u - K[0, 2]) * scale, (v - K[1, 2]) * scale)
+    rng = np.random.default_rng(seed)
+    depth = (_CAM_M - top_m * inside + rng.normal(0, 5e-4, (h, w))).astype(np.float32)
+    rgb = np.where(inside[..., None], 60, 200).astype(np.uint8) * np.ones(3, np.uint8)
+    return rgb, depth, K, inside
+
+
+def _l_bracket(x, y):
+    """Two arms 12 cm long and 2.5 cm wide, meeting at a right angle (its rectangle is 12 x 12 cm)."""
+    return ((x >= -0.06) & (x <= 0.06) & (y >= 0.035) & (y <= 0.06)) | \
+           ((x >= -0.06) & (x <= -0.035) & (y >= -0.06) & (y <= 0.06))
+
+
+def _tape_ring(x, y):
+    """A roll of tape: 11 cm across, a 1.5 cm wall around a 8 cm hole."""
+    r = np.hypot(x, y)
+    return (r <= 0.055) & (r >= 0.04)
+
+
+def _plate(x, y):
+    """A plate 20 cm across: wider than the gripper every way."""
+    return np.hypot(x, y) <= 0.10
+
+
+@pytest.mark.parametrize("shape_fn, top_m, span_m", [(_l_bracket, 0.015, 0.025), (_tape_ring, 0.025, 0.015)])
+def test_l_bracket_and_tape_ring_are_graspable(shape_fn, top_m, span_m):
+    """An L-bracket (12 x 12 cm rectangle, arms 2.5 cm) and a roll of tape (11 cm across, wall 1.5 cm) are one
+    segment each, graspable: the jaws close across an arm, or across the wall with one finger in the hole.
+    The old rule (short side of the minimum-area rectangle <= 8 cm) called both too wide."""
+    rgb, depth, K, inside = _height_scene(shape_fn, top_m)
+    segs = segment_objects(rgb, depth, K)
+    assert len(segs) == 1
+    (seg,) = segs
+    assert seg.short_side_m > 0.09  # the rectangle alone would reject it
+    assert seg.graspable and seg.reason == "", seg.reason
+    assert abs(seg.span_m - span_m) < 0.006, seg.span_m
+
+
+def test_two_touching_boxes_are_graspable():
+    """Two 10 x 5 cm boxes of the same height touching in an L (one segment; the footprint rectangle is about
+    15 x 10 cm): graspable across either box's 5 cm side, away from where they touch."""
+    s = _scene(0, [dict(family="box", pose=(-0.025, 0.0, 0.0), size_m=(0.10, 0.05), height_m=0.04),
+                   dict(family="box", pose=(0.05, 0.025, np.pi / 2), size_m=(0.10, 0.05), height_m=0.04)])
+    assert s["meta"]["touching"]
+    segs = [g for g in _segment(s) if g.n_pixels > 500]
+    assert len(segs) == 1
+    (seg,) = segs
+    assert seg.short_side_m > 0.08
+    assert seg.graspable and seg.reason == "", seg.reason
+    assert abs(seg.span_m - 0.05) < 0.006, seg.span_m
+
+
+def test_a_plate_wider_than_the_gripper_every_way_is_not_graspable():
+    """A plate 20 cm across, 2 cm tall: no part fits the 8 cm opening; the reason gives its narrowest span."""
+    rgb, depth, K, _ = _height_scene(_plate, 0.02)
+    (seg,) = segment_objects(rgb, depth, K)
+    assert not seg.graspable
+    m = re.fullmatch(r"narrowest span (0\.\d+) m > max opening 0\.08 m", seg.reason)
+    assert m, seg.reason
+    assert 0.08 < float(m.group(1)) < 0.21
+
+
+def test_objects_with_positive_labels_are_graspable():
+    """Across 25 generated scenes (objects apart, the plane given), an object that the generator labels with a
+    positive grasp (its part fits the opening with the margins) has a graspable best-matching segment in at
+    least 95 % of cases.  Fails on the old rule, which rejected tape, brackets and wrenches with positives."""
+    agree = total = 0
+    for seed in range(25):
+        s = sy.render_scene(seed, touching=False, families=["tape", "bracket", "box", "wrench", "scissors"])
+        segs = _segment(s, plane=s["meta"]["table_plane"])
+        valid = s["depth"] > 0
+        for o in s["objects"]:
+            if o["id"] not in set(s["grasp_ids"].tolist()) or o["height_m"] < 0.012:
+                continue
+            best = max(segs, key=lambda g: _iou_valid(g.mask, o["mask"], valid), default=None)
+            if best is None or _iou_valid(best.mask, o["mask"], valid) < 0.5:
+                continue
+            total += 1
+            agree += bool(best.graspable)
+    assert total >= 20
+    assert agree / total >= 0.95, (agree, total)

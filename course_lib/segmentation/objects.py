@@ -44,10 +44,17 @@ step 5 and the :class:`Segment` it returns.
    Without splitting, the segments are the 8-connected components
    (``cv2.connectedComponents``).
 5. **Segments** of at least ``min_area_px`` pixels, each measured: its
-   height (95th percentile of the 5 x 5 median height), and the
+   height (95th percentile of the 5 x 5 median height), the
    minimum-area rectangle (``cv2.minAreaRect``, in metres) of its points
-   in the upper half of its height projected onto the table plane, whose
-   short side is the opening the gripper needs.
+   in the upper half of its height projected onto the table plane, and
+   whether some grasp fits (:mod:`course_lib.segmentation.graspability`,
+   GraspLab's reading of Wang's size test): the narrowest *span*, over
+   closing directions every 10 deg, of a part of the footprint that a
+   strip as wide as the jaws crosses, with room for a finger (1 cm) on
+   each side and faces across the closing direction.  An L-bracket is
+   taken across an arm, a roll of tape across its wall (a finger in the
+   hole), two touching boxes across one of them; the rectangle's short
+   side (the test before issue 10) rejected all three.
 
 The table-plane frame of ``Segment.min_rect``: origin at the foot of the
 camera (the point of the plane closest to the camera centre, ``-d n``),
@@ -73,7 +80,7 @@ import numpy as np
 
 from course_lib.checks import check_depth, check_float, check_int, check_K, check_plane, check_rgb
 from course_lib.grasp import normalize_angle
-from course_lib.segmentation import heights, touching
+from course_lib.segmentation import graspability, heights, touching
 from course_lib.segmentation.ransac import fit_plane_ransac
 
 __all__ = ["Segment", "segment_objects"]
@@ -94,13 +101,18 @@ class Segment:
     rect_corners_px: (4, 2) float64 pixel (x, y) corners of that rectangle,
     lifted to ``height_m`` (the outline of the top, for drawing).
     height_m: the top's height above the table (95th percentile of the
-    filtered heights), metres.  graspable: the gripper can take it (short
-    side between ``min_opening_m`` and ``max_opening_m``, height at least
-    ``min_height_m``).  reason: "" when graspable, otherwise why not, e.g.
-    "short side 0.21 m > max opening 0.08 m" or "height 0.4 cm < 1 cm"
-    (several reasons are joined by "; ").  n_pixels: the mask's pixel
+    filtered heights), metres.  graspable: the gripper can take it (some
+    span, see the module docstring, between ``min_opening_m`` and
+    ``max_opening_m``, and height at least ``min_height_m``).  reason: ""
+    when graspable, otherwise why not, e.g. "narrowest span 0.21 m > max
+    opening 0.08 m", "narrowest span 0.3 cm < min opening 0.5 cm" or
+    "height 0.4 cm < 1 cm" (several reasons are joined by "; ").  n_pixels: the mask's pixel
     count.  n_valid: how many of them have a depth reading.  centroid_px:
-    (x, y) float pixels, the mask's centroid.  label: 1-based, the
+    (x, y) float pixels, the mask's centroid.  span_m: the narrowest span
+    that fits the opening (metres; the narrowest of all if none fits, the
+    rectangle's short side if no part has faces to hold), and
+    span_angle_rad its closing direction in the table-plane frame
+    (counter-clockwise on screen, [-pi/2, pi/2)).  label: 1-based, the
     segment's place in the returned list.
     """
 
@@ -114,6 +126,8 @@ class Segment:
     n_pixels: int
     n_valid: int
     centroid_px: tuple[float, float]
+    span_m: float = 0.0
+    span_angle_rad: float = 0.0
     label: int = 0
 
     @property
@@ -184,8 +198,13 @@ def _limits(min_height_m, max_height_m, detect_height_m, max_opening_m, min_open
 # one segment
 
 
+def _ru_sq(K, xs, ys) -> np.ndarray:
+    """((u - cx)/fx)^2 + ((v - cy)/fy)^2 of pixels (xs, ys): |r|^2 - 1 for the ray r = (.., .., 1)."""
+    return ((xs - K[0, 2]) / K[0, 0]) ** 2 + ((ys - K[1, 2]) / K[1, 1]) ** 2
+
+
 def _describe(mask, hs, h_points, valid, plane, frame, terms, K, label, min_height_m, max_opening_m,
-              min_opening_m) -> Segment:
+              min_opening_m, jaw_m=0.018, finger_m=0.01) -> Segment:
     """The :class:`Segment` of ``mask``: its height from the filtered heights ``hs``, its footprint from
     the points at the heights ``h_points`` (see segment_objects)."""
     n, origin, e1, e2 = frame
@@ -213,11 +232,24 @@ def _describe(mask, hs, h_points, valid, plane, frame, terms, K, label, min_heig
     with np.errstate(divide="ignore", invalid="ignore"):
         corners_px = (corners3 @ K.T)[:, :2] / corners3[:, 2:3]
 
+    # graspability: does some grasp fit (graspability.candidate_spans), not the rectangle's short side
+    rn = np.sqrt(1.0 + _ru_sq(K, xu, yu))  # |r| of each point's ray
+    cell = float(np.clip(np.median(t * rn * rn / (K[0, 0] * np.maximum(np.abs(nr[yu, xu]), 0.3))), 0.002, 0.01))
+    spans = graspability.candidate_spans(pts, cell, jaw_m, finger_m, extra_angles=(a, a + np.pi / 2))
+    fitting = spans[(spans[:, 0] >= min_opening_m) & (spans[:, 0] <= max_opening_m)] if len(spans) else spans
+    if len(fitting):
+        best = fitting[np.argmin(fitting[:, 0])]
+    elif len(spans):
+        best = spans[np.argmin(spans[:, 0])]
+    else:  # no part with faces across a closing direction: the rectangle's short side, across its long side
+        best = np.array([side_b, float(np.arctan2(v[1], v[0])), centre[0], centre[1]])
+    span, span_dir = float(best[0]), np.array([np.cos(best[1]), np.sin(best[1])])
     reasons = []
-    if side_b > max_opening_m:
-        reasons.append(f"short side {side_b:.3g} m > max opening {max_opening_m:g} m")
-    if side_b < min_opening_m:
-        reasons.append(f"short side {100 * side_b:.1f} cm < min opening {100 * min_opening_m:g} cm")
+    if not len(fitting):
+        if span > max_opening_m or not len(spans):
+            reasons.append(f"narrowest span {span:.3g} m > max opening {max_opening_m:g} m")
+        else:
+            reasons.append(f"narrowest span {100 * span:.1f} cm < min opening {100 * min_opening_m:g} cm")
     if height < min_height_m:
         reasons.append(f"height {100 * height:.1f} cm < {100 * min_height_m:g} cm")
     return Segment(
@@ -228,6 +260,8 @@ def _describe(mask, hs, h_points, valid, plane, frame, terms, K, label, min_heig
         height_m=height,
         graspable=not reasons,
         reason="; ".join(reasons),
+        span_m=span,
+        span_angle_rad=float(normalize_angle(np.arctan2(-span_dir[1], span_dir[0]))),
         n_pixels=int(len(xs)),
         n_valid=int(np.count_nonzero(valid[ys, xs])),
         centroid_px=(float(xs.mean()), float(ys.mean())),
@@ -268,9 +302,10 @@ def segment_objects(rgb, depth, K, plane=None, *, min_height_m: float = 0.01, ma
     Heights above the table, in metres: pixels from ``detect_height_m``
     (3 mm) up to ``max_height_m`` (0.30; anything higher, such as an arm
     over the table, is left out) are foreground.  A segment is graspable
-    when its height is at least ``min_height_m`` (1 cm) and the short side
-    of its footprint is between ``min_opening_m`` (5 mm) and
-    ``max_opening_m`` (8 cm, the gripper's widest opening).  Segments of
+    when its height is at least ``min_height_m`` (1 cm) and some grasp fits:
+    a span of its footprint (module docstring, step 5) between
+    ``min_opening_m`` (5 mm) and ``max_opening_m`` (8 cm, the gripper's
+    widest opening), for jaws 1.8 cm wide with 1 cm fingers.  Segments of
     fewer than ``min_area_px`` pixels are dropped.  fill_radius_px: how far
     (pixels) a missing reading takes its nearest reading's height.
     split_touching: split touching objects whose heights differ by more
@@ -295,7 +330,7 @@ def segment_objects(rgb, depth, K, plane=None, *, min_height_m: float = 0.01, ma
     ...     dict(family="pen", pose=(0.08, 0, 1.57), size_m=(0.12, 0.012))])
     >>> segs = segment_objects(s["rgb"], s["depth"], s["K"])
     >>> [(sg.label, sg.graspable, sg.reason) for sg in segs]
-    [(1, False, 'short side 0.122 m > max opening 0.08 m'), (2, True, '')]
+    [(1, False, 'narrowest span 0.119 m > max opening 0.08 m'), (2, True, '')]
     >>> round(segs[1].height_m, 3), round(segs[1].short_side_m, 3)   # the pen: 12 mm across
     (0.012, 0.012)
     """
