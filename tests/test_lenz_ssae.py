@@ -567,3 +567,38 @@ def test_bad_inputs_name_the_argument():
         scorer.score(x[:, :10])
     with pytest.raises(ValueError, match="optimizer"):
         pretrain_stack(x, None, groups, sizes=(2,), epochs=1, optimizer="rmsprop", progress=False)
+
+
+# --------------------------------------------------------------------------
+# the training recipe passes the penalty form and Wang's sharing on
+# --------------------------------------------------------------------------
+
+
+def test_recipe_plumbs_penalty_and_wang_sharing_into_the_first_layer():
+    """LenzRecipe(penalty=..., share_filters=None) reaches layer 1 of both stacks: Lenz's form by
+    default, GraspLab's by name; Wang's channels share colour and depth filters by default, Lenz's
+    cannot (their depth and YUV differ in size)."""
+    from course_lib.lenz.training import LenzRecipe, pretrain_networks
+    from course_lib.lenz.whitening import fit_whitening, whiten
+
+    rng = np.random.default_rng(0)
+    for kind, n_ch in (("lenz", 7), ("wang", 9)):
+        P = rng.normal(size=(40, n_ch, 4, 4)).astype(np.float32)
+        M = np.ones(P.shape, bool)
+        stats = fit_whitening(P, M, kind)
+        X, V = whiten(P, M, stats)
+        for penalty in ("lenz", "weighted_l1"):
+            recipe = LenzRecipe(kind=kind, size=4, small_sizes=(4, 2), large_sizes=(4, 2), pretrain_epochs=1,
+                                penalty=penalty, progress=False)
+            assert recipe.share_filters is (kind == "wang")
+            for pretrain in (True, False):
+                stacks = pretrain_networks(X, V, stats, LenzRecipe(**{**recipe.__dict__, "pretrain": pretrain}))
+                first = stacks["small"][0]
+                assert first.penalty == penalty and first.share_filters is (kind == "wang")
+                if kind == "wang":
+                    w = first.weight.detach()
+                    assert torch.equal(w[:2, :48], w[:2, 48:96])  # RGB block == XYZ block for 2 of 4 units
+    with pytest.raises(ValueError, match="^share_filters: "):
+        LenzRecipe(kind="lenz", share_filters=True)
+    with pytest.raises(ValueError, match="^penalty: "):
+        LenzRecipe(penalty="eq9")
