@@ -112,19 +112,34 @@ def test_the_sample_is_the_frame_at_t1_and_its_grasps_lie_on_its_masks():
     assert s["meta"]["camera_C"] != q["meta"]["camera_C"]  # the sample's meta is at t1, the sequence's at 0
 
 
-def test_dark_scenes_give_fewer_signal_events_and_more_noise():
-    """The emulator sees the dark condition's luminance (gain 0.15-0.3 instead of 0.85-1.1).  With the
-    davis346 pixel (thresholds, photoreceptor low-pass, leak, refractory) but its shot noise off, the slower
-    low-pass of dark pixels loses events: dark < light (one scene shows it).  With the full preset and a still
-    camera there are only noise events, and shot noise is stronger in dark pixels (v2e's intensity factor):
-    dark > light.  So at these speeds the full davis346 preset does not give fewer events in the dark."""
-    no_shot = DVSEmulator.from_preset("davis346", shot_noise_rate_hz=0.0)
-    light = sy.render_event_sample(0, "light", emulator=no_shot)
-    dark = sy.render_event_sample(0, "dark", emulator=no_shot)
-    assert dark["rgb"].mean() < 0.5 * light["rgb"].mean()
-    assert len(dark["events"]) < len(light["events"])
-    still = [len(sy.render_event_sample(2, cond, speed_mm_s=0)["events"]) for cond in ("light", "dark")]
-    assert still[1] > still[0] > 0
+@pytest.mark.parametrize("seed", [0, 1])
+def test_dark_scenes_lose_events_below_the_joint_and_in_the_slower_low_pass(seed):
+    """The emulator sees the dark condition's luminance (gain 0.15-0.3 instead of 0.85-1.1): a scaled copy
+    of the light one.  Every count below is the davis346 pixel with its shot noise off, on the same scene,
+    motion and thresholds, so each comparison isolates one cause:
+
+    * a pure log pixel (joint at 0.5 DN) with no low-pass sees the same log changes in the dark: the
+      same events (within 1 %);
+    * with the 20 DN lin-log joint, dark pixels below it respond linearly, so the same relative change is a
+      smaller log change: fewer events in the dark, none lost in the light (all its pixels are above it);
+    * the photoreceptor low-pass, whose bandwidth falls with intensity, loses events against the same
+      scene with the low-pass off, and a larger fraction of them in the dark than in the light.
+    With the full preset and a still camera there are only noise events, and shot noise is stronger in
+    dark pixels (v2e's intensity factor): dark > light."""
+    def count(light, **params):
+        emu = DVSEmulator.from_preset("davis346", shot_noise_rate_hz=0.0, **params)
+        return len(sy.render_event_sample(seed, light, emulator=emu)["events"])
+
+    n = {(light, cutoff, joint): count(light, cutoff_hz=cutoff, lin_log_dn=joint)
+         for light in ("light", "dark") for cutoff, joint in ((0.0, 0.5), (0.0, 20.0), (300.0, 20.0))}
+    assert abs(n["dark", 0.0, 0.5] - n["light", 0.0, 0.5]) <= 0.01 * n["light", 0.0, 0.5]
+    assert n["light", 0.0, 20.0] == n["light", 0.0, 0.5]
+    assert n["dark", 0.0, 20.0] < 0.97 * n["dark", 0.0, 0.5]
+    assert n["dark", 300.0, 20.0] < n["dark", 0.0, 20.0]
+    assert n["dark", 300.0, 20.0] / n["dark", 0.0, 20.0] < n["light", 300.0, 20.0] / n["light", 0.0, 20.0]
+    if seed == 0:
+        still = [len(sy.render_event_sample(2, cond, speed_mm_s=0)["events"]) for cond in ("light", "dark")]
+        assert still[1] > still[0] > 0
 
 
 def _edges(lum, px=2):
