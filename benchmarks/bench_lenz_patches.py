@@ -4,13 +4,15 @@ A 260 x 346 sample of data/tiny gives Lenz's 7 channels (depth, YUV, normals);
 random rectangles (centres anywhere in the image, w 10-80 px, h 5-40 px, any
 angle, so most are shrunk to 24 x 24 with anti-aliasing) are cut out as 24 x 24
 x 7 patches with their masks, normals turned into the gripper frame and depth
-outliers removed.  Rows:
+outliers removed (two 4-sigma passes, as in Lenz's code).  Rows:
 
 * patches/s beside the 20k patches/s the Lenz issue asks for;
 * patches/s beside a naive peer measured in the same run: one cv2.warpAffine
   per rectangle, of the values and of the validity, on the full image held
   channel-first (a non-contiguous (H, W, 7) view, so cv2 copies the whole image
-  on every call), then the same re-binarising; no anti-aliasing, no cleaning.
+  on every call), then the same re-binarising; no anti-aliasing, no cleaning;
+* the cost of Lenz's second outlier pass: patches/s with two passes beside one
+  (GraspLab's single pass before issue 10), same rectangles, same run.
 
 The channels are computed once per image and not timed (the note gives their time).
 """
@@ -75,6 +77,7 @@ def run(quick: bool = False, seed: int = 0) -> list[Row]:
     P, M = extract_patches(ch, g, 24, valid=ok)
     t_ours = best_time(lambda: extract_patches(ch, g, 24, valid=ok), repeat=3 if quick else 5)
     ours = n / t_ours
+    t_one = best_time(lambda: extract_patches(ch, g, 24, valid=ok, outlier_passes=1), repeat=3 if quick else 5)
 
     ch_first = np.ascontiguousarray(ch.transpose(2, 0, 1))
     ok_first = np.ascontiguousarray(ok.transpose(2, 0, 1))
@@ -88,4 +91,6 @@ def run(quick: bool = False, seed: int = 0) -> list[Row]:
         Row("lenz patches/s 24x24x7, 1 core", ours, "/s", "target 20k patches/s", 20_000.0, True, 1.0, note),
         Row("lenz patches/s vs naive warpAffine", ours, "/s", "per-patch warpAffine, full img", peer, True, 1.0,
             f"peer on {n_peer} rectangles, no anti-aliasing or cleaning"),
+        Row("lenz patches/s, 2 outlier passes (Lenz)", ours, "/s", "1 pass (GraspLab before issue 10)", n / t_one,
+            True, None, "the second 4-sigma pass recomputes mean and std without the first pass's outliers"),
     ]
