@@ -412,17 +412,23 @@ def _evaluate_folder(args: argparse.Namespace, layout: str) -> int:
     train, chosen, which = _folder_positions(args, ds, layout)
     detector = _make_detector(args.model, args.checkpoint, None) if args.model == "lenz" else None
     shape, K_model, geo_from = crop_resize.model_geometry(detector)
-    to_model = lambda s: crop_resize.to_geometry(s, shape, depth_interp=args.depth_resize)  # noqa: E731
+    loaded: dict = {}
+
+    def to_model(i: int) -> dict:  # each image is read and brought to the model's geometry once
+        if i not in loaded:
+            loaded[i] = crop_resize.to_geometry(ds[i], shape, depth_interp=args.depth_resize)
+        return loaded[i]
+
     train_samples = None
     if args.model != "lenz" or args.baseline not in ("none", "lenz"):
-        train_samples, _ = _with_positives([to_model(ds[int(i)]) for i in train])
+        train_samples, _ = _with_positives([to_model(int(i)) for i in train])
         if not train_samples:
             raise ValueError(f"--data: no image of {args.data} has a positive grasp to fit the baseline on")
     if detector is None:
         detector = _make_detector(args.model, args.checkpoint, train_samples)
     baseline = _baseline_for(args, train_samples)
     print(f"evaluating {args.model!r} on the {layout} folder {args.data}: {len(ds)} images; scoring {which}")
-    samples, n_without = _with_positives([to_model(ds[int(i)]) for i in chosen])
+    samples, n_without = _with_positives([to_model(int(i)) for i in chosen])
     if n_without:
         print(f"{n_without} images have no positive grasp and are left out")
     if not samples:
@@ -432,7 +438,7 @@ def _evaluate_folder(args: argparse.Namespace, layout: str) -> int:
     print(f"each image is cropped to the model's aspect and resized to {shape[0]} x {shape[1]} ({geo_from} "
           f"geometry, whose fx = {K_model[0, 0]:.1f} px); the first: box (x0, y0, w, h) = {tuple(box['box'])} of "
           f"{box['from_shape'][0]} x {box['from_shape'][1]}, scale {box['scale'][0]:.4f} x {box['scale'][1]:.4f}")
-    print(f"K: {m0.get('K_source', 'unknown')} (fx {K0[0, 0]:.1f}, fy {K0[1, 1]:.1f}, cx {K0[0, 2]:.1f}, cy "
+    print(f"K: {m0.get('K_source', 'as the folder gives it')} (fx {K0[0, 0]:.1f}, fy {K0[1, 1]:.1f}, cx {K0[0, 2]:.1f}, cy "
           f"{K0[1, 2]:.1f}) -> after the resize fx {samples[0]['K'][0, 0]:.1f}, fy {samples[0]['K'][1, 1]:.1f}, "
           f"cx {samples[0]['K'][0, 2]:.1f}, cy {samples[0]['K'][1, 2]:.1f}"
           + (f"; depth from {m0['depth_source']}" if "depth_source" in m0 else ""))
