@@ -595,9 +595,16 @@ def test_recipe_plumbs_penalty_and_wang_sharing_into_the_first_layer():
                 stacks = pretrain_networks(X, V, stats, LenzRecipe(**{**recipe.__dict__, "pretrain": pretrain}))
                 first = stacks["small"][0]
                 assert first.penalty == penalty and first.share_filters is (kind == "wang")
+                assert first.structured_weight == STRUCTURED_WEIGHT[penalty]
                 if kind == "wang":
                     w = first.weight.detach()
                     assert torch.equal(w[:2, :48], w[:2, 48:96])  # RGB block == XYZ block for 2 of 4 units
+    recipe = LenzRecipe(kind="lenz", size=4, small_sizes=(4,), large_sizes=(4,), pretrain_epochs=1,
+                        structured_weight=0.07, progress=False)
+    P = rng.normal(size=(40, 7, 4, 4)).astype(np.float32)
+    stats = fit_whitening(P, np.ones(P.shape, bool), "lenz")
+    X, V = whiten(P, np.ones(P.shape, bool), stats)
+    assert pretrain_networks(X, V, stats, recipe)["large"][0].structured_weight == 0.07
     with pytest.raises(ValueError, match="^share_filters: "):
         LenzRecipe(kind="lenz", share_filters=True)
     with pytest.raises(ValueError, match="^penalty: "):

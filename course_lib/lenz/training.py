@@ -104,6 +104,7 @@ class LenzRecipe:
     pretrain: bool = True
     structured: bool = True
     penalty: str = "lenz"
+    structured_weight: float | None = None
     share_filters: bool | None = None
     mask_scaling: bool = True
     n_random: int = 48
@@ -256,6 +257,7 @@ def _random_stack(n_in: int, sizes, groups, recipe: LenzRecipe, names, seed: int
         layers.append(SparseAutoencoder(d, int(h), decoder="linear" if first else "sigmoid",
                                         groups=groups if first else None, modality_names=names if first else None,
                                         structured=recipe.structured and first, penalty=recipe.penalty,
+                                        structured_weight=recipe.structured_weight,
                                         share_filters=bool(recipe.share_filters) and first,
                                         patch_size=recipe.size if first else None,
                                         seed=int(np.random.SeedSequence([seed, i]).generate_state(1)[0])))
@@ -273,7 +275,8 @@ def pretrain_networks(X_pool, V_pool, stats: WhiteningStats, recipe: LenzRecipe)
         if recipe.pretrain:
             stacks[net] = pretrain_stack(X_pool, V_pool, groups, sizes=sizes, epochs=recipe.pretrain_epochs,
                                          seed=derived_seed(recipe.seed, 2, j), structured=recipe.structured,
-                                         penalty=recipe.penalty, share_filters=bool(recipe.share_filters),
+                                         penalty=recipe.penalty, structured_weight=recipe.structured_weight,
+                                         share_filters=bool(recipe.share_filters),
                                          patch_size=recipe.size, modality_names=names,
                                          batch_size=recipe.batch_size, progress=recipe.progress)
         else:
@@ -374,6 +377,7 @@ def _training_info(recipe: LenzRecipe, n_scenes: int, y_lab, n_hard: int, n_pool
         "kind": recipe.kind, "size": int(recipe.size), "small_sizes": [int(v) for v in recipe.small_sizes],
         "large_sizes": [int(v) for v in recipe.large_sizes], "pretrain": bool(recipe.pretrain),
         "structured": bool(recipe.structured), "penalty": recipe.penalty,
+        "structured_weight": None if recipe.structured_weight is None else float(recipe.structured_weight),
         "share_filters": bool(recipe.share_filters), "mask_scaling": bool(recipe.mask_scaling), "seed": int(recipe.seed),
         "n_train_scenes": int(n_scenes), "n_positive": int((y_lab == 1).sum()), "n_negative": int((y_lab == 0).sum()),
         "n_hard_negative": int(n_hard), "n_pretrain_patches": int(n_pool),
@@ -401,6 +405,7 @@ def train_lenz(
     pretrain: bool = LenzRecipe.pretrain,
     structured: bool = LenzRecipe.structured,
     penalty: str = LenzRecipe.penalty,
+    structured_weight: float | None = LenzRecipe.structured_weight,
     share_filters: bool | None = LenzRecipe.share_filters,
     mask_scaling: bool = LenzRecipe.mask_scaling,
     n_random: int = LenzRecipe.n_random,
@@ -437,7 +442,9 @@ def train_lenz(
     the multimodal group penalty on the first layer (pre-training and
     fine-tuning); penalty: its form, ``'lenz'`` (Lenz 2015's smooth L0 of
     each modality's largest weight, the default) or ``'weighted_l1'``
-    (GraspLab's own size-weighted L1 of it; ``course_lib.lenz.ssae``).
+    (GraspLab's own size-weighted L1 of it; ``course_lib.lenz.ssae``);
+    structured_weight: its coefficient (None: the form's default,
+    ``ssae.STRUCTURED_WEIGHT[penalty]``).
     share_filters: Wang's colour-depth shared first-layer filters (None:
     on for ``kind='wang'``, off for ``'lenz'``; True needs ``'wang'``).
     mask_scaling: the whitening's visible-fraction scaling.
@@ -474,7 +481,8 @@ def train_lenz(
     finetune_epochs=1, n_random=12, n_unlabelled=4``, two to four scenes.
     """
     recipe = LenzRecipe(kind=kind, size=size, small_sizes=small_sizes, large_sizes=large_sizes, pretrain=pretrain,
-                        structured=structured, penalty=penalty, share_filters=share_filters,
+                        structured=structured, penalty=penalty, structured_weight=structured_weight,
+                        share_filters=share_filters,
                         mask_scaling=mask_scaling, n_random=n_random, n_jitter=n_jitter,
                         near_misses=near_misses, n_unlabelled=n_unlabelled,
                         max_pretrain_patches=max_pretrain_patches, pretrain_epochs=pretrain_epochs,
