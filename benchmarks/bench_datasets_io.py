@@ -3,8 +3,9 @@
 * ``neurograsp.load_events`` on an events.txt of 1M events (both forms), peer:
   a plain ``for line in file: split()`` reader building the same array.
 * ``cornell.depth_from_pcd`` on a Cornell-sized point cloud (253674 points,
-  640 x 480, no inpainting), peer: the same per-line loop writing pixels one
-  by one (the way GG-CNN's loader reads the file).
+  640 x 480, no inpainting), peer: the same per-line loop writing each
+  point's Z pixel by pixel (the way GG-CNN's loader reads the file; GG-CNN
+  writes the range sqrt(x^2 + y^2 + z^2) there, GraspLab reads camera Z).
 """
 
 from __future__ import annotations
