@@ -205,27 +205,35 @@ def test_rendered_holes_fall_on_the_projector_side_of_an_edge_and_not_the_other(
     assert missing[mask].mean() < 0.05  # the box's top is read
 
 
-def test_dark_surfaces_lose_more_readings():
-    z = np.full((60, 60), 0.6, np.float32)
-    albedo = np.full((60, 60), 0.6, np.float32)
-    albedo[:, :30] = 0.02
-    d = sensor.sense_depth(z, K_SMALL, np.random.default_rng(0), albedo=albedo)
-    assert np.mean(d[:, :30] == 0) > 0.9 and np.mean(d[:, 30:] == 0) < 0.01
+K_NARROW = np.array([[1000.0, 0.0, 29.5], [0.0, 1000.0, 29.5], [0.0, 0.0, 1.0]])  # 60 x 60, f = 1000 px
+
+
+def _slanted_plane(deg: float) -> np.ndarray:
+    """Z of the plane n . X = 0.6 cos t, n = (sin t, 0, cos t): its normal is ``deg`` from the central ray (f = 1000 px
+    keeps every ray of the 60 x 60 image in front of the plane up to 87 deg)."""
+    u = np.arange(60, dtype=np.float64)[None, :].repeat(60, axis=0)
+    t = np.radians(deg)
+    return (0.6 * np.cos(t) / (np.sin(t) * (u - 29.5) / 1000.0 + np.cos(t))).astype(np.float32)
 
 
 def test_steep_surfaces_lose_more_readings():
-    """A plane whose normal is 87 deg from the central ray (cos 0.05) against one facing the camera
-    (f = 1000 px, so every ray of the 60 x 60 image meets the steep plane in front of the camera)."""
-    K = np.array([[1000.0, 0.0, 29.5], [0.0, 1000.0, 29.5], [0.0, 0.0, 1.0]])
-    v, u = np.mgrid[0:60, 0:60].astype(np.float32)
-    rx = (u - 29.5) / 1000.0
-    t = np.radians(87.0)
-    steep = (0.6 * np.cos(t) / (np.sin(t) * rx + np.cos(t))).astype(np.float32)  # n . X = 0.6 cos t
-    cos = sensor.incidence_cosine(steep, K)
-    assert float(np.median(cos)) == pytest.approx(np.cos(t), abs=0.01)
-    flat = np.full((60, 60), 0.6, np.float32)
-    lost = [np.mean(sensor.sense_depth(z, K, np.random.default_rng(1)) == 0) for z in (steep, flat)]
+    """Seen at 87 deg (cos 0.05) most of a plane is lost; facing the camera, none of it."""
+    steep = _slanted_plane(87.0)
+    assert float(np.median(sensor.incidence_cosine(steep, K_NARROW))) == pytest.approx(np.cos(np.radians(87)), abs=0.01)
+    lost = [np.mean(sensor.sense_depth(z, K_NARROW, np.random.default_rng(1)) == 0)
+            for z in (steep, _slanted_plane(0.0))]
     assert lost[0] > 0.5 and lost[1] < 0.01
+
+
+def test_dark_surfaces_lose_readings_at_gentler_angles():
+    """At 82 deg (cos 0.14) a dark half (albedo 0.02, IR 0.27) falls below the weak-return threshold, a light half
+    (albedo 0.6, IR 0.7) mostly not; facing the camera both are read."""
+    albedo = np.full((60, 60), 0.6, np.float32)
+    albedo[:, :30] = 0.02
+    for deg, dark_lost, light_lost in ((82.0, (0.6, 1.0), (0.0, 0.3)), (0.0, (0.0, 0.01), (0.0, 0.01))):
+        d = sensor.sense_depth(_slanted_plane(deg), K_NARROW, np.random.default_rng(2), albedo=albedo)
+        assert dark_lost[0] <= np.mean(d[:, :30] == 0) <= dark_lost[1]
+        assert light_lost[0] <= np.mean(d[:, 30:] == 0) <= light_lost[1]
 
 
 def test_incidence_cosine_ignores_depth_edges():

@@ -32,17 +32,20 @@ depth comes from the disparity d = f b / Z of the projected pattern.
   reading.  With the projector to the right, holes fall on the *left* side
   of each nearer surface, a band f b (1/Z_near - 1/Z_far) pixels wide
   (``projector_shadow``).
-* Weak returns: the pattern's brightness on a surface is about albedo x
-  cos(incidence); below ``DEPTH_MIN_SIGNAL`` (with a smooth random spread)
-  the pattern is not found, so dark and steep surfaces lose readings; shiny
-  and dark objects also lose blobs of readings (``dropout``, from the scene).
+* Weak returns: the pattern's brightness on a surface is about its
+  near-infrared reflectance x cos(incidence); below ``DEPTH_MIN_SIGNAL``
+  (with a smooth random spread) the pattern is not found, so steep surfaces
+  lose readings, dark ones at gentler angles.  The IR reflectance is
+  ``DEPTH_IR_FLOOR + (1 - DEPTH_IR_FLOOR) * albedo``: many visibly black
+  materials are grey in the near infrared.  Shiny and dark objects also lose
+  blobs of readings (``dropout``, from the scene).
 
 Which numbers are the literature's and which are ours: f = 580 px at 640 x 480
 and b = 7.5 cm are the Kinect v1's (K&E 2012, also Smisek et al. 2011); 1/8 px
 disparity steps are K&E's; the disparity noise, 0.06 px, is chosen so that
 noise plus quantisation give K&E's 4 cm random error at 5 m.  The
-correlation length (1.5 px), the weak-return threshold, the spread of the
-threshold and the random dropout are GraspLab's own choices (the papers give
+correlation length (1.5 px), the IR reflectance floor, the weak-return
+threshold, its spread and the random dropout are GraspLab's own choices (the papers give
 no numbers for them), as are the exposure (-0.5 .. +0.3 EV) and white-balance
 (R and B gains within about +-8 %) ranges.  The quantisation and noise use the
 depth camera's own f b (``DEPTH_FB_PX_M``, the depth image registered to the
@@ -77,7 +80,8 @@ DEPTH_FB_PX_M = DEPTH_F_PX * DEPTH_BASELINE_M  # 43.5 px m: disparity d = DEPTH_
 DEPTH_DISPARITY_STEP_PX = 1 / 8  # the Kinect reports disparity in 1/8 px (K&E 2012)
 DEPTH_NOISE_DISPARITY_PX = 0.06  # with the 1/8 px steps, 4 cm random error at 5 m (K&E 2012)
 DEPTH_NOISE_CORR_PX = 1.5  # Gaussian sigma of the noise's correlation, image px (ours: the matching window)
-DEPTH_MIN_SIGNAL = 0.05  # albedo * cos(incidence) below this: no reading (ours)
+DEPTH_IR_FLOOR = 0.25  # near-infrared reflectance = 0.25 + 0.75 * visible albedo (ours: black plastics are greyer in IR)
+DEPTH_MIN_SIGNAL = 0.06  # IR reflectance * cos(incidence) below this: no reading (ours)
 DEPTH_SIGNAL_SPREAD = 0.5  # the threshold varies by exp(0.5 g), g a smooth standard normal field (ours)
 DEPTH_RANDOM_DROP = 0.001  # isolated missing pixels (ours)
 DEPTH_UNIT_M = 2.0**-12  # readings are whole multiples of this (a 16-bit format, ~0.24 mm); it also compresses well
@@ -372,7 +376,8 @@ def sense_depth(depth_true: np.ndarray, K: np.ndarray, rng: np.random.Generator,
        (``smooth_gaussian``, std DEPTH_NOISE_DISPARITY_PX), quantised to
        DEPTH_DISPARITY_STEP_PX, back to Z = fb / d, in DEPTH_UNIT_M units;
     2. 0.0 in the projector's shadow (``projector_shadow``, fb = fx x
-       DEPTH_BASELINE_M), where albedo x ``incidence_cosine`` is below
+       DEPTH_BASELINE_M), where the IR reflectance (DEPTH_IR_FLOOR +
+       (1 - DEPTH_IR_FLOOR) albedo) x ``incidence_cosine`` is below
        DEPTH_MIN_SIGNAL x exp(DEPTH_SIGNAL_SPREAD g) (g a smooth random
        field), where ``dropout`` is set and at a few random pixels.
 
@@ -398,10 +403,8 @@ def sense_depth(depth_true: np.ndarray, K: np.ndarray, rng: np.random.Generator,
     # 2. no reading: the projector's shadow, weak returns (dark x steep), the scene's blobs, random pixels
     missing = projector_shadow(zc, fx * DEPTH_BASELINE_M)
     signal = _incidence_cosine(zc, fx, fy, cx, cy)
-    if albedo is None:
-        signal *= np.float32(0.5)
-    else:
-        signal *= np.asarray(albedo, np.float32)
+    a = np.float32(0.5) if albedo is None else np.asarray(albedo, np.float32)
+    signal *= np.float32(DEPTH_IR_FLOOR) + np.float32(1 - DEPTH_IR_FLOOR) * a
     g = rng.standard_normal((max(h // 8, 2), max(w // 8, 2)))
     g = (DEPTH_MIN_SIGNAL * np.exp(DEPTH_SIGNAL_SPREAD * g / max(float(g.std()), 1e-6))).astype(np.float32)
     missing |= signal < cv2.resize(g, (w, h), interpolation=cv2.INTER_LINEAR)  # a smoothly varying threshold
