@@ -815,3 +815,19 @@ def test_object_ids_from_z_txt(tmp_path):
     (tmp_path / "z.txt").unlink()
     with pytest.raises(FileNotFoundError, match="z.txt"):
         ds.object_ids()
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.floats(100, 900), st.floats(100, 900), st.floats(-5, 20), st.floats(-5, 15), st.integers(0, 2**31))
+def test_range_to_z_inverts_the_range_of_any_pinhole(fx, fy, cx, cy, seed):
+    """For any K and Z (with holes), range_to_z(|ray| * Z) == Z and the holes stay 0."""
+    K = np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1.0]])
+    rng = np.random.default_rng(seed)
+    Z = rng.uniform(0.3, 3.0, (9, 13))
+    Z[rng.random(Z.shape) < 0.2] = 0.0
+    v, u = np.mgrid[0:9, 0:13]
+    r = Z * np.sqrt(((u - cx) / fx) ** 2 + ((v - cy) / fy) ** 2 + 1)
+    out = cornell.range_to_z(r.astype(np.float32), K)
+    assert out.dtype == np.float32
+    np.testing.assert_allclose(out, Z, rtol=2e-6, atol=1e-7)
+    assert np.all((out == 0) == (Z == 0))
