@@ -190,7 +190,8 @@ def _train_lenz(args: argparse.Namespace, train, val):
     return train_lenz(
         train, val_samples=val, kind=args.kind,
         size=args.patch_size, small_sizes=args.small_sizes, large_sizes=args.large_sizes,
-        pretrain=not args.no_pretrain, structured=not args.no_structured, mask_scaling=not args.no_mask_scaling,
+        pretrain=not args.no_pretrain, structured=not args.no_structured, penalty=args.penalty,
+        mask_scaling=not args.no_mask_scaling,
         n_random=args.random_negatives, n_unlabelled=args.unlabelled, max_pretrain_patches=args.pretrain_patches,
         pretrain_epochs=args.pretrain_epochs, finetune_epochs=args.epochs, hard_negative_rounds=args.hard_negatives,
         hard_negative_scenes=args.hard_negative_scenes, label_smoothing=args.label_smoothing, seed=args.seed,
@@ -528,6 +529,9 @@ def _add_train(sub) -> None:
     q.add_argument("--pretrain-patches", type=positive, default=20000, help="at most this many patches pre-train")
     q.add_argument("--no-pretrain", action="store_true", help="skip SSAE pre-training (random init, fine-tuned only)")
     q.add_argument("--no-structured", action="store_true", help="drop Lenz's multimodal structured penalty")
+    q.add_argument("--penalty", choices=("lenz", "weighted_l1"), default="lenz",
+                   help="form of the multimodal structured penalty: Lenz 2015's smooth L0 of each modality's largest "
+                        "weight ('lenz'), or GraspLab's own size-weighted L1 of it ('weighted_l1')")
     q.add_argument("--no-mask-scaling", action="store_true", help="drop the whitening's visible-fraction scaling")
     q.add_argument("--search", choices=["cascade", "exhaustive", "closed_loop"], default="cascade",
                    help="search used for the held-out report")

@@ -340,3 +340,20 @@ def test_evaluate_folder_errors_name_the_argument(tmp_path, capsys):
     assert "--data" in err and "Jacquard" in err and "Cornell" in err
     assert main(["evaluate", "--data", "tiny", "--iou", "0.25,2"]) == 2
     assert "--iou" in capsys.readouterr().err
+
+
+def test_train_lenz_passes_the_penalty_form(tmp_path, monkeypatch, capsys):
+    """--penalty reaches train_lenz (default 'lenz', Lenz 2015's form; 'weighted_l1' is GraspLab's old one)."""
+    from course_lib.lenz import training
+
+    seen = []
+
+    def stop(*args, **kwargs):
+        seen.append(kwargs.get("penalty"))
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(training, "train_lenz", stop)
+    for flags, want in (([], "lenz"), (["--penalty", "weighted_l1"], "weighted_l1")):
+        assert main(["train", "lenz", "--data", "tiny", "--out", str(tmp_path / "x.pt"), "--no-progress", *flags]) == 130
+        assert seen[-1] == want
+    assert main(["train", "lenz", "--penalty", "l2"]) == 2 and "--penalty" in capsys.readouterr().err
