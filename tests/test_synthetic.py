@@ -12,12 +12,15 @@ from hypothesis import strategies as st
 
 from course_lib.datasets import synthetic as sy
 from course_lib.datasets.synthetic import arguments
+from course_lib.datasets.synthetic import layout as layout_mod
 from course_lib.datasets.synthetic import render as R_
 from course_lib.datasets.synthetic import scene as scene_model
+from course_lib.datasets.synthetic import sensor
 from course_lib.datasets.synthetic import shapes as S
 from course_lib.grasp import normalize_angle
 
 H, W = sy.SHAPES["davis"]
+PRISMS = tuple(f for f in sy.FAMILIES if f not in sy.CURVED)  # the tests of the analytic prism caster use these
 
 
 def _scene_and_sample(seed, **opts):
@@ -25,8 +28,9 @@ def _scene_and_sample(seed, **opts):
     sample = sy.render_scene(seed, **opts)
     size = opts.pop("size", "davis")
     light, shadows = opts.pop("light", "light"), opts.pop("shadows", False)
+    layout = opts.pop("layout", None)
     shape, kw = arguments.scene_args(size, None, light, shadows, **{**arguments.SCENE_DEFAULTS, **opts})
-    return scene_model.make_scene(seed, shape, **kw), sample
+    return scene_model.make_scene(seed, shape, layout=layout_mod.check_layout(layout), **kw), sample
 
 
 def _backproject(sample):
@@ -141,7 +145,7 @@ def test_object_pixels_lie_on_their_object_and_nothing_is_in_front():
     """Back-project every pixel with depth_true: an object's pixel is on that prism's surface
     (footprint, 0 <= z <= h), a table pixel is at z = 0 outside every footprint, and points on
     the ray in front of it are outside every prism -- so occlusion (the taller wins) is exact."""
-    scene, s = _scene_and_sample(11, touching=True, n_objects=5, shadows=True)
+    scene, s = _scene_and_sample(11, touching=True, n_objects=5, shadows=True, families=PRISMS)
     P = _backproject(s)
     owner = s["instances"]
     heights = {ob.id: ob.spec.height_m for ob in scene.objects}
@@ -166,7 +170,7 @@ def test_object_pixels_lie_on_their_object_and_nothing_is_in_front():
 
 def test_wall_normals_face_the_camera():
     """A ray enters a prism through a wall whose outward normal points back towards the camera."""
-    scene, _ = _scene_and_sample(14, n_objects=5, camera_height_m=0.4, tilt_deg=(2.0, 4.0))
+    scene, _ = _scene_and_sample(14, n_objects=5, camera_height_m=0.4, tilt_deg=(2.0, 4.0), families=PRISMS)
     view = R_.cast(scene.objects, scene.K, scene.R, scene.C0, scene.rays)
     x, y, _ = view.points()
     w = view.wall
@@ -211,8 +215,7 @@ def test_depth_noise_missing_readings_and_quantisation():
 
 
 def test_depth_noise_grows_with_distance():
-    """sigma = 0.8 mm + 2.5 mm * Z**2 (Z in m): 1.2 mm at 0.4 m and 2.4 mm at 0.8 m, plus a little
-    quantisation (about 0.4 mm and 1.5 mm disparity steps, adding step**2 / 12 to the variance)."""
+    """The structured-light error grows about as Z**2: (0.8 / 0.4)**2 = 4 between the two heights."""
     near = sy.render_scene(9, camera_height_m=0.4, tilt_deg=0.0, n_objects=1)
     far = sy.render_scene(9, camera_height_m=0.8, tilt_deg=0.0, n_objects=1)
 
@@ -220,8 +223,7 @@ def test_depth_noise_grows_with_distance():
         ok = (s["instances"] == 0) & (s["depth"] > 0)
         return np.std(s["depth"][ok] - s["depth_true"][ok])
 
-    assert 0.0011 < spread(near) < 0.0014
-    assert 0.0023 < spread(far) < 0.0027
+    assert 2.5 < spread(far) / spread(near) < 6  # about Z**2 (the depth model is sensor's: test_synthetic_sensor)
 
 
 # --------------------------------------------------------------------------
@@ -363,7 +365,8 @@ def test_dark_images_are_darker_and_relatively_noisier():
         light, dark = sy.render_scene(seed, light="light"), sy.render_scene(seed, light="dark")
         assert np.array_equal(light["instances"], dark["instances"])
         assert np.array_equal(light["grasps"], dark["grasps"])
-        lum_l, lum_d = light["rgb"].mean(axis=2), dark["rgb"].mean(axis=2)
+        # rgb is sRGB-encoded: compare linear light
+        lum_l, lum_d = (255 * sensor.srgb_decode(x["rgb"] / 255.0).mean(axis=2) for x in (light, dark))
         assert lum_d.mean() < 0.4 * lum_l.mean()
         rel_l, rel_d = _noise_sigma(lum_l) / lum_l.mean(), _noise_sigma(lum_d) / lum_d.mean()
         assert rel_d > 2 * rel_l
@@ -419,7 +422,9 @@ def test_sequence_frames_are_the_scene_and_its_luminance():
     q = sy.render_sequence(7, duration_s=0.02, speed_mm_s=20, shadows=True)
     s = sy.render_scene(7, shadows=True)
     assert np.array_equal(q["rgb_frames"][0], s["rgb"]) and np.array_equal(q["labels"][0], s["grasps"])
-    luma = q["rgb_frames"][0].astype(float) @ [0.2126, 0.7152, 0.0722]
+    # the rgb frame is sRGB after the exposure offset and white balance; the luminance frames are linear without them
+    lin = 255 * sensor.srgb_decode(q["rgb_frames"][0] / 255.0) / 2 ** q["meta"]["exposure_ev"]
+    luma = lin @ [0.2126, 0.7152, 0.0722]
     assert np.mean(np.abs(q["frames"][0] - luma)) < 3.0
     assert not np.array_equal(q["frames"][0], q["frames"][-1])
 
@@ -623,7 +628,7 @@ def test_build_refuses_absurd_sizes_at_once_naming_the_maximum(tmp_path, size):
     assert not (tmp_path / "x").exists()
 
 
-@pytest.mark.parametrize("seed", [-1, 1.5, "0", None, True])
+@pytest.mark.parametrize("seed", [-1, 1.5, "0", True])  # None: the size's own seed (builder.SIZE_SEEDS)
 def test_build_rejects_bad_seeds(tmp_path, seed):
     with pytest.raises(ValueError, match="^seed"):
         sy.build(tmp_path / "x", 1, seed=seed, progress=False)
@@ -651,4 +656,213 @@ def test_an_interrupted_build_is_marked_incomplete_and_resumes_byte_identically(
 
 
 def test_named_sizes():
-    assert sy.BUILD_SIZES == {"tiny": 32, "small": 1000, "full": 8753}
+    assert sy.BUILD_SIZES == {"tiny": 32, "small": 1000, "full": 8753, "test": 240}
+
+
+# --------------------------------------------------------------------------
+# issue 10: framings (oblique, close, far), the 'cornell' preset, curved objects
+
+
+def _table_hash(seeds) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    for seed in seeds:
+        s = sy.render_scene(seed, shadows=seed % 2 == 1, framing="table", families=PRISMS)
+        h.update(s["depth_true"].tobytes())
+        h.update(s["instances"].tobytes())
+    return h.hexdigest()
+
+
+def test_table_framing_with_the_prism_families_draws_the_old_generators_geometry():
+    """The digest is the old generator's (commit a4f6c33: ``render_scene(seed, shadows=seed % 2 == 1)``,
+    seeds 0-5, depth_true and instances): the framings and curved objects add to it, the old scenes stay."""
+    assert _table_hash(range(6)) == "afb303346f0c739ce75b73845a3ffd02d3b6f478d42fb0635c34349976602280"
+
+
+def _corners_in_image(scene, sample):
+    """Every object's footprint outline, at the table and at its height, projected into the image."""
+    K, Rot, C = sample["K"], np.array(sample["meta"]["camera_R"]), np.array(sample["meta"]["camera_C"])
+    h, w = sample["instances"].shape
+    for ob in scene.objects:
+        import shapely
+
+        ring = shapely.get_coordinates(S.footprint_polygon(ob.prims, 48))
+        for z in (0.0, ob.spec.height_m):
+            uv, depth = R_.project(K, Rot, C, np.c_[ring, np.full(len(ring), z)])
+            assert np.all(depth > 0)
+            assert np.all((uv[:, 0] > -0.5) & (uv[:, 0] < w - 0.5) & (uv[:, 1] > -0.5) & (uv[:, 1] < h - 0.5)), ob.id
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_oblique_views_up_to_45_degrees_keep_objects_wholly_in_view(seed):
+    scene, s = _scene_and_sample(seed, tilt_deg=(40.0, 45.0), n_objects=5)
+    assert 40.0 <= s["meta"]["tilt_deg"] <= 45.0
+    _corners_in_image(scene, s)
+    scene, s = _scene_and_sample(seed, framing="oblique")
+    assert 15.0 <= s["meta"]["tilt_deg"] <= 45.0 and s["meta"]["framing"] == "oblique"
+    _corners_in_image(scene, s)
+
+
+def test_oblique_grasps_project_onto_their_objects_at_their_depth():
+    """Under a 30-45 deg tilt a positive's centre pixel shows its object, and depth_true there is the camera Z
+    of the grasp's 3-D centre on the (flat) top (1 % for the pixel rounding across a tilted top)."""
+    n = 0
+    for seed in range(8):
+        scene, s = _scene_and_sample(seed, tilt_deg=(30.0, 45.0), families=PRISMS, n_objects=3)
+        Rot, C = scene.R, np.array(s["meta"]["camera_C"])
+        g, ids = s["grasps"], s["grasp_ids"]
+        col, row = np.rint(g[:, 0]).astype(int), np.rint(g[:, 1]).astype(int)
+        assert np.array_equal(s["instances"][row, col], ids)
+        _, keep = scene_model.project_grasps(scene.positives, scene.K, Rot, C, scene.jaw_m, s["instances"])
+        _, z = R_.project(scene.K, Rot, C, scene.positives.centre[keep])
+        np.testing.assert_allclose(s["depth_true"][row, col], z, rtol=0.01)
+        n += len(g)
+    assert n > 20
+
+
+def test_tilt_beyond_the_limit_is_refused_by_name():
+    with pytest.raises(ValueError, match="^tilt_deg"):
+        sy.render_scene(0, tilt_deg=60.0)
+    with pytest.raises(ValueError, match="^framing"):
+        sy.render_scene(0, framing="sideways")
+    with pytest.raises(ValueError, match="^preset"):
+        sy.render_scene(0, preset="jacquard")
+
+
+def test_close_framing_fills_10_to_40_percent_of_the_image():
+    cover = []
+    for seed in range(16):
+        s = sy.render_scene(seed, framing="close")
+        assert 1 <= len(s["objects"]) <= 2 and s["meta"]["framing"] == "close"
+        cover.append(np.mean(s["instances"] > 0))
+    cover = np.array(cover)
+    assert 0.12 < np.median(cover) < 0.35
+    assert np.mean((cover > 0.08) & (cover < 0.45)) >= 0.75
+
+
+def test_default_mix_is_mostly_top_down_with_oblique_and_close_views():
+    metas = [sy.render_scene(seed)["meta"] for seed in range(60)]
+    kinds = [m["framing"] for m in metas]
+    assert set(kinds) == {"table", "oblique", "close"}
+    assert 0.45 < kinds.count("table") / len(kinds) < 0.75
+    assert all(m["tilt_deg"] <= 4.0 for m in metas if m["framing"] == "table")
+
+
+def test_cornell_preset_480x640_plain_table_far_oblique_and_close_views():
+    metas, cover = [], {"far": [], "close": []}
+    for seed in range(10):
+        s = sy.render_scene(seed, preset="cornell")
+        m = s["meta"]
+        assert s["rgb"].shape == (480, 640, 3) and s["K"][0, 0] == pytest.approx(553.8, abs=0.1)
+        assert m["table_pattern"] == "plain" and m["framing"] in cover
+        cover[m["framing"]].append(np.mean(s["instances"] > 0))
+        if m["framing"] == "far":
+            assert 30.0 <= m["tilt_deg"] <= 45.0
+            table = s["instances"] == 0
+            col = s["depth_true"][:, 320][table[:, 320]]
+            bottom, top = s["depth_true"][-1, 320], s["depth_true"][0, 320]
+            assert 0.7 < bottom < 0.95 and 1.2 < top < 1.8 and col.size > 400  # Cornell: ~0.8 m to ~1.45 m
+        metas.append(m)
+    assert cover["far"] and cover["close"]
+    assert max(cover["far"]) < 0.08 and np.median(cover["close"]) > 0.1
+    assert sy.render_scene(3, preset="cornell", size=(240, 320))["rgb"].shape == (240, 320, 3)
+
+
+def test_curved_families_are_drawn_by_default():
+    assert set(sy.CURVED) <= set(sy.FAMILIES)
+    assert sy.FAMILIES[:10] == ("box", "book", "pen", "plate", "tape", "bracket", "t_tool", "scissors", "can",
+                                "wrench")  # the old class ids stay
+    seen = {o["class"] for seed in range(40) for o in sy.render_scene(seed)["objects"]}
+    assert set(sy.CURVED) <= seen
+
+
+@pytest.mark.parametrize("family", ["bottle", "marker"])
+def test_a_lying_cylinder_has_a_circular_depth_profile_and_varying_normals(family):
+    """Straight down from 0.4 m on a cylinder of radius r lying along image x: the surface at table
+    offset v across it is z = r + sqrt(r^2 - v^2), so depth_true = 0.4 - z (a circle's profile)."""
+    scene, s = _scene_and_sample(4, layout=[{"family": family, "pose": (0.0, 0.0, 0.0)}], camera_height_m=0.4,
+                                 tilt_deg=0.0)
+    ob = scene.objects[0]
+    r = ob.spec.height_m / 2
+    K = s["K"]
+    body = ob.prims[0]  # the body's rect along x
+    col = int(round(K[0, 2] + K[0, 0] * body.cx / 0.4))
+    rows = np.flatnonzero(s["instances"][:, col] == 1)
+    assert len(rows) > 8
+    z = s["depth_true"][rows, col].astype(float)
+    ys = -(rows - K[1, 2]) / K[1, 1] * z  # table y of each pixel's surface point
+    inner = np.abs(ys) < 0.9 * r
+    np.testing.assert_allclose(z[inner], 0.4 - (r + np.sqrt(r * r - ys[inner] ** 2)), atol=2e-4)
+    assert z.max() - z.min() > 0.4 * r  # not a flat top
+    view = R_.cast(scene.objects, scene.K, scene.R, scene.C0, scene.rays)
+    n = view.normal()[view.owner == 1]
+    np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1.0, atol=1e-9)
+    assert np.ptp(n[:, 2]) > 0.5 and np.ptp(n[:, 1]) > 1.0  # normals turn across the width
+    assert np.array_equal(s["objects"][0]["mask"], s["instances"] == 1)
+
+
+def test_bowls_and_mugs_are_open_with_a_rim():
+    """Looking straight down into a bowl (a mug): the middle is deeper than the rim, the rim is the highest
+    ring, a mug's handle shows beside it; masks, instances and depth agree."""
+    for family in ("bowl", "mug"):
+        scene, s = _scene_and_sample(2, layout=[{"family": family, "pose": (0.0, 0.0, 0.0)}], camera_height_m=0.45,
+                                     tilt_deg=0.0)
+        ob = scene.objects[0]
+        K, d = s["K"], s["depth_true"]
+        r0, c0 = int(round(K[1, 2])), int(round(K[0, 2]))
+        rim = ob.prims[0]  # annulus: a outer, b inner radius
+        mid = (rim.a + rim.b) / 2
+        c_rim = int(round(c0 - K[0, 0] * mid / (0.45 - ob.spec.height_m)))  # the rim on the side away from +x
+        assert d[r0, c0] > d[r0, c_rim] + 0.5 * (ob.spec.height_m - 0.012)
+        assert d[r0, c_rim] == pytest.approx(0.45 - ob.spec.height_m, abs=2e-3)
+        mask = s["objects"][0]["mask"]
+        assert np.array_equal(mask, s["instances"] == 1) and np.all(d[mask] < 0.45 - 1e-4)
+        if family == "mug":  # the handle along +x, lower than the rim
+            c_handle = int(round(c0 + K[0, 0] * (rim.a + 0.008) / 0.4))
+            assert s["instances"][r0, c_handle] == 1 and d[r0, c_handle] > d[r0, c_rim]
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), family=st.sampled_from(sy.CURVED), tilt=st.floats(0.0, 45.0))
+def test_curved_object_pixels_lie_on_their_surface(seed, family, tilt):
+    """Back-projected depth_true on a curved object is on its height field, or on a wall (its column's vertical
+    side, a mug's inner wall: flagged in the view), never above it; table pixels are at z = 0."""
+    scene, s = _scene_and_sample(seed, families=[family], n_objects=2, tilt_deg=tilt)
+    P = _backproject_any(s)
+    owner = s["instances"]
+    view = R_.cast(scene.objects, scene.K, scene.R, scene.C0, scene.rays)
+    assert np.all(np.abs(P[owner == 0][:, 2]) < 1e-5)
+    for ob in scene.objects:
+        px, py, pz = P[owner == ob.id].T
+        if not len(px):
+            continue
+        walls = view.wall[owner == ob.id]
+        f = S.surface_height(ob.pieces, px, py)
+        f_out = np.max([S.surface_height(ob.pieces, px + dx, py + dy) for dx, dy in
+                        ((1e-4, 0), (-1e-4, 0), (0, 1e-4), (0, -1e-4))], axis=0)
+        assert np.all(pz <= f_out + 2e-4)  # not above the surface (a wall: below the surface beside it)
+        on = np.abs(pz - f) < 2e-4
+        assert np.mean(on) > 0.02 and np.mean(walls[~on]) > 0.95  # on it, or on a wall (a mug seen from the side)
+
+
+def _backproject_any(sample):
+    K = sample["K"]
+    h, w = sample["depth_true"].shape
+    Rot, C = np.array(sample["meta"]["camera_R"]), np.array(sample["meta"]["camera_C"])
+    v, u = np.mgrid[0:h, 0:w].astype(float)
+    z = sample["depth_true"].astype(float)
+    pc = np.stack([(u - K[0, 2]) / K[0, 0] * z, (v - K[1, 2]) / K[1, 1] * z, z], axis=-1)
+    return pc @ Rot + C
+
+
+def test_curved_objects_get_grasps_that_fit_and_shade_unevenly():
+    for family in sy.CURVED:
+        n = 0
+        for seed in range(4):
+            s = sy.render_scene(seed, families=[family], n_objects=2, framing="table")
+            n += len(s["grasps"])
+            for o in s["objects"]:
+                lum = s["rgb"][o["mask"]].astype(float).mean(axis=1)
+                assert o["mask"].sum() < 80 or np.std(lum) > 2.0
+        assert n >= 4, family

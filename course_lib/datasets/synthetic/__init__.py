@@ -1,10 +1,16 @@
 """Synthetic RGB-D grasp scenes, motion sequences for the event camera, and dataset builds.
 
 Real grasp datasets cannot be downloaded in the course, so it runs on this
-generator.  A scene is a table seen from above by a pinhole camera at
-0.4-0.8 m with a small tilt, holding 1-5 flat-ish objects from ten families
-(``FAMILIES``: box, book, pen, plate, tape, bracket, t_tool, scissors, can,
-wrench), each a union of rectangles, discs and rings extruded to 1-8 cm.
+generator.  A scene is a table seen by a pinhole camera, framed one of four
+ways (``FRAMINGS``): 'table' (0.4-0.8 m above it, nearly straight down,
+1-5 objects), 'oblique' (the same, tilted 15-45 deg), 'close' (1-2 objects
+filling 10-40 % of the image) and 'far' (Cornell's oblique view from about
+a metre); the default draws a mix, ``preset='cornell'`` another
+(``PRESETS``).  The objects come from fourteen families (``FAMILIES``):
+ten prisms (box, book, pen, plate, tape, bracket, t_tool, scissors, can,
+wrench: unions of rectangles, discs and rings extruded to 1-8 cm) and four
+curved ones (``CURVED``: bottle and marker lying on their side, bowl, mug
+with a handle), height fields that are ray-marched.
 Depth is exact from the geometry (tops, visible side walls and the table),
 then made sensor-like; the RGB image is shaded (Lambertian plus highlights,
 optional cast shadows) and textured, in a 'light' or 'dark' condition.
@@ -63,7 +69,7 @@ frame's time: half-open, as everywhere in course_lib (``events.slice_time``,
 the encodings' t0/t1, ``neurograsp.load_sequence``).
 """
 
-from course_lib.datasets.synthetic.arguments import SCENE_DEFAULTS, SHAPES
+from course_lib.datasets.synthetic.arguments import FRAMINGS, PRESETS, SCENE_DEFAULTS, SHAPES
 from course_lib.datasets.synthetic.builder import (BUILD_SIZES, MAX_SCENES, MAX_SEQUENCES, SEQUENCE_COUNTS,
                                                    SEQUENCE_EMULATOR, SEQUENCE_FRAMES, SEQUENCE_SEED_OFFSET, build,
                                                    check_build, sequence_folder)
@@ -74,10 +80,10 @@ from course_lib.datasets.synthetic.layout import LAYOUT_SIZED
 from course_lib.datasets.synthetic.motion import render_sequence
 from course_lib.datasets.synthetic.scene import DARK_ALBEDO, F_DAVIS_PX, GENERATOR, VERSION, render_scene
 from course_lib.datasets.synthetic.seeds import SEED_STRIDE, scene_seed
-from course_lib.datasets.synthetic.shapes import FAMILIES
+from course_lib.datasets.synthetic.shapes import CURVED, FAMILIES
 
 __all__ = ["render_scene", "render_sequence", "render_event_sample", "render_event_sequence", "build", "FAMILIES",
-           "SHAPES", "BUILD_SIZES", "SEQUENCE_COUNTS", "scene_seed"]
+           "CURVED", "FRAMINGS", "PRESETS", "SHAPES", "BUILD_SIZES", "SEQUENCE_COUNTS", "scene_seed"]
 
 # also importable from here, as before the split into modules: sequence_folder, SCENE_DEFAULTS and the constants
 _ALSO = (check_build, sequence_folder, SCENE_DEFAULTS, MAX_SCENES, MAX_SEQUENCES, SEQUENCE_EMULATOR, SEQUENCE_FRAMES,

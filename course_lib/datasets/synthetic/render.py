@@ -10,8 +10,8 @@ table y up it.
 
 Method
 ------
-Every object is a vertical prism (footprint extruded from z = 0 to its
-height), so a pixel's ray, followed down from the camera, is a straight
+Prisms.  Most objects are vertical prisms (footprint extruded from z = 0 to
+their height), so a pixel's ray, followed down from the camera, is a straight
 segment *in the table plane* parametrised by lambda in [0, 1] (0 at the camera,
 1 where the ray meets the table) with height ``H * (1 - lambda)``.  The ray
 enters object k's prism at the first lambda >= 1 - h_k / H at which that 2-D
@@ -21,7 +21,22 @@ for all pixels of the object's bounding box at once; the nearest hit over all
 objects wins (a z-buffer on lambda), so occlusion and "the taller surface wins
 where footprints overlap" come out exactly.  Camera depth is ``lambda * Z_table``
 because depth is linear along the ray.  Cast shadows use the same test along
-the ray towards the light.  Textures are looked up (bilinear, ``cv2.remap``)
+the ray towards the light.
+
+Curved objects (``shapes.Piece`` height fields: a lying cylinder, a bowl, a
+mug) are ray-marched, only for the pixels of their bounding box whose ray
+enters their column (``first_entry`` on the pieces' primitives): from that
+entry to where the ray leaves the column or meets the table, even steps
+(MARCH_STEP_M apart along the table, at least 3 and at most MARCH_STEPS;
+a ray straight down needs no more, f being constant along it) find the
+first sample at or below the surface z = f(x, y), then BISECT_STEPS
+bisections and a linear interpolation in the last bracket refine it.  A ray that is already below the surface
+where it enters the column hits a vertical wall there (the solid below the
+height field).  The normal is (-df/dx, -df/dy, 1), normalised, from central
+differences of f; where f jumps (a mug's inner wall) it comes out nearly
+horizontal, a wall.  A sample step can jump a feature thinner than about
+MARCH_STEP_M along the table (or hmax / MARCH_STEPS), the price of the speed.
+Their cast shadows march the light ray the same way.  Textures are looked up (bilinear, ``cv2.remap``)
 at each pixel's table or object coordinates, so they are made once per scene.
 The sensor (lens blur, noise, depth camera) is in ``sensor``.
 """
@@ -56,6 +71,8 @@ __all__ = [
 
 PATTERNS = ("plain", "cardboard", "cover", "cap", "rim", "spiral", "lid", "brushed")
 TABLE_PATTERNS = ("wood", "speckle", "mat", "plain")
+MARCH_STEP_M, MARCH_STEPS, BISECT_STEPS = 0.003, 24, 7  # ray-marching of curved objects (module docstring)
+FD_STEP_M = 3e-4  # central-difference step of the curved surfaces' normals
 WALL_DARKENING = 0.92  # a wall with no colour of its own: the top's texture, a little darker
 SPECULAR, SHININESS = 0.5, 40  # Blinn-Phong highlight of shiny objects
 
@@ -140,13 +157,18 @@ def pixel_rays(K: np.ndarray, R: np.ndarray, height: float, shape: tuple[int, in
 
 @dataclass
 class Placed:
-    """An object on the table: id, height, footprint in the table frame, pose, texture."""
+    """An object on the table: id, height, footprint in the table frame, pose, texture.
+
+    pieces: a curved object's surface pieces in the table frame
+    (``shapes.transform_pieces`` of ``spec.surface``), None for a prism.
+    """
 
     id: int
     spec: shapes.ObjectSpec
     prims: list
     pose: tuple[float, float, float]
     texture: "Texture | None" = None
+    pieces: list | None = None
 
 
 def _pixel_box(K, R, C, shape, points) -> tuple[int, int, int, int] | None:
@@ -172,7 +194,12 @@ def _box_corners(prims, z_top, shift=(0.0, 0.0)) -> np.ndarray:
 
 @dataclass
 class View:
-    """What each pixel sees: owner id (0 table), ray parameter, wall flag and wall normal."""
+    """What each pixel sees: owner id (0 table), ray parameter, wall flag and normal.
+
+    On prisms (nx, ny) is the wall's normal where ``wall`` (the tops and the
+    table face straight up); where ``curved`` (a curved object's pixels) the
+    unit normal is (nx, ny, nz) (``normal`` gives all three everywhere).
+    """
 
     owner: np.ndarray  # (H, W) uint16
     lam: np.ndarray  # (H, W) float64, 1.0 on the table
@@ -182,6 +209,17 @@ class View:
     C: np.ndarray  # (3,) camera centre
     rays: Rays
     boxes: dict  # object id -> pixel bounds (y0, y1, x0, x1) its ray cast covered
+    curved: np.ndarray | None = None  # (H, W) bool
+    nz: np.ndarray | None = None  # (H, W) float64, used where curved
+
+    def normal(self) -> np.ndarray:
+        """(H, W, 3) float64 unit surface normal, table frame (z up)."""
+        up = ~self.wall
+        nx, ny = np.where(up, 0.0, self.nx), np.where(up, 0.0, self.ny)
+        nz = up.astype(float)
+        if self.curved is not None:
+            nx, ny, nz = (np.where(self.curved, a, b) for a, b in ((self.nx, nx), (self.ny, ny), (self.nz, nz)))
+        return np.stack([nx, ny, nz], axis=-1)
 
     @property
     def depth(self) -> np.ndarray:
@@ -198,13 +236,103 @@ class View:
         return self._points
 
 
+def _column_exit(prims, ox, oy, dx, dy) -> np.ndarray:
+    """The last parameter at which the lines are inside any of ``prims`` (a bound on leaving their column)."""
+    out = np.full(np.broadcast(ox, oy, dx, dy).shape, -np.inf)
+    for p in prims:
+        for lo, hi, _, _ in shapes.line_intervals(p, ox, oy, dx, dy):
+            out = np.where(lo <= hi, np.maximum(out, hi), out)
+    return out
+
+
+def march_surface(pieces, C, height: float, dx, dy, s_in, s_out):
+    """First hit of the rays ``C + s * (dx, dy, -height)`` with a height field, s in [s_in, s_out] (P,) each.
+
+    Returns (s, hit, at_entry): s (P,) the hit parameter (inf where none),
+    at_entry where the ray is already under the surface at s_in (a wall).
+    Even samples about MARCH_STEP_M apart along the table (3..MARCH_STEPS),
+    then BISECT_STEPS bisections.
+    """
+    span = float(np.max(np.hypot(dx, dy) * (s_out - s_in), initial=0.0))
+    t = np.linspace(0.0, 1.0, int(np.clip(np.ceil(span / MARCH_STEP_M), 2, MARCH_STEPS - 1)) + 1)
+    s = s_in[:, None] + (s_out - s_in)[:, None] * t[None, :]
+    s[:, 0] = s_in + 1e-9  # just inside the column
+    below = height * (1.0 - s) <= shapes.surface_height(pieces, C[0] + s * dx[:, None], C[1] + s * dy[:, None])
+    hit = below.any(axis=1)
+    k = np.argmax(below, axis=1)
+    rows = np.arange(len(k))
+    at_entry = hit & (k == 0)
+    lo, hi = s[rows, np.maximum(k - 1, 0)], s[rows, k]
+
+    def gap(t):  # ray height above the surface (> 0 above; -inf off the footprint reads as +inf)
+        return height * (1.0 - t) - shapes.surface_height(pieces, C[0] + t * dx, C[1] + t * dy)
+
+    g_lo, g_hi = gap(lo), gap(hi)
+    for _ in range(BISECT_STEPS):
+        mid = 0.5 * (lo + hi)
+        g = gap(mid)
+        under = g <= 0
+        hi, lo = np.where(under, mid, hi), np.where(under, lo, mid)
+        g_hi, g_lo = np.where(under, g, g_hi), np.where(under, g_lo, g)
+    # the crossing by linear interpolation inside the last bracket (exact on a smooth surface to second order;
+    # at a wall, where the gap jumps, a point inside the bracket)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        w = np.where(np.isfinite(g_lo) & (g_lo - g_hi > 0), g_lo / (g_lo - g_hi), 1.0)
+    out = np.where(at_entry, s_in, lo + np.clip(w, 0.0, 1.0) * (hi - lo))
+    return np.where(hit, out, np.inf), hit, at_entry
+
+
+def surface_normal(pieces, x, y) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Unit normal (nx, ny, nz) of the height field at (x, y): (-f_x, -f_y, 1) by central differences."""
+    e = FD_STEP_M
+
+    def f(u, v):
+        return np.maximum(shapes.surface_height(pieces, u, v), 0.0)  # the table beyond the footprint
+
+    gx = (f(x + e, y) - f(x - e, y)) / (2 * e)
+    gy = (f(x, y + e) - f(x, y - e)) / (2 * e)
+    n = np.sqrt(gx * gx + gy * gy + 1.0)
+    return -gx / n, -gy / n, 1.0 / n
+
+
+def _cast_curved(ob: Placed, C, rays: Rays, box, lam, owner, wall, nx, ny, nz, curved) -> None:
+    """Ray-march one curved object over its pixel box, writing the pixels it wins into the view arrays."""
+    y0, y1, x0, x1 = box
+    cols = [pc.prim for pc in ob.pieces]
+    d = rays.off[y0:y1, x0:x1]
+    s_in, top, enx, eny = shapes.first_entry(cols, C[0], C[1], d[..., 0], d[..., 1],
+                                             1.0 - ob.spec.height_m / rays.height, 1.0)
+    cur = lam[y0:y1, x0:x1]
+    cand = np.flatnonzero(s_in < cur)
+    if not len(cand):
+        return
+    dx, dy = d[..., 0].ravel()[cand], d[..., 1].ravel()[cand]
+    si = s_in.ravel()[cand]
+    so = np.clip(_column_exit(cols, C[0], C[1], dx, dy), si, 1.0)
+    s, hit, at_entry = march_surface(ob.pieces, C, rays.height, dx, dy, si, so)
+    win = hit & (s < cur.ravel()[cand])
+    idx, s, at_entry = cand[win], s[win], at_entry[win]
+    px, py = C[0] + s * dx[win], C[1] + s * dy[win]
+    gx, gy, gz = surface_normal(ob.pieces, px, py)
+    side = at_entry & ~top.ravel()[idx]  # entered through the column's side below the surface: a vertical wall
+    gx = np.where(side, enx.ravel()[idx], gx)
+    gy = np.where(side, eny.ravel()[idx], gy)
+    gz = np.where(side, 0.0, gz)
+    w = x1 - x0
+    r, c = idx // w + y0, idx % w + x0
+    lam[r, c], owner[r, c], curved[r, c] = s, ob.id, True
+    wall[r, c] = gz < 0.25
+    nx[r, c], ny[r, c], nz[r, c] = gx, gy, gz
+
+
 def cast(objects: list[Placed], K, R, C, rays: Rays) -> View:
-    """Ray-cast the prisms (see the module docstring) from camera centre C."""
+    """Ray-cast the prisms and ray-march the curved objects (see the module docstring) from camera centre C."""
     shape = rays.z_table.shape
     owner = np.zeros(shape, np.uint16)
     lam = np.ones(shape)
     wall = np.zeros(shape, bool)
     nx, ny = np.zeros(shape), np.zeros(shape)
+    nz, curved = np.zeros(shape), np.zeros(shape, bool)
     boxes = {}
     for ob in objects:
         h = ob.spec.height_m
@@ -213,6 +341,9 @@ def cast(objects: list[Placed], K, R, C, rays: Rays) -> View:
             continue
         boxes[ob.id] = box
         y0, y1, x0, x1 = box
+        if ob.pieces is not None:
+            _cast_curved(ob, C, rays, box, lam, owner, wall, nx, ny, nz, curved)
+            continue
         d = rays.off[y0:y1, x0:x1]
         s, top, enx, eny = shapes.first_entry(ob.prims, C[0], C[1], d[..., 0], d[..., 1], 1.0 - h / rays.height, 1.0)
         win = s < lam[y0:y1, x0:x1]
@@ -221,7 +352,8 @@ def cast(objects: list[Placed], K, R, C, rays: Rays) -> View:
         wall[y0:y1, x0:x1][win] = ~top[win]
         nx[y0:y1, x0:x1][win] = enx[win]
         ny[y0:y1, x0:x1][win] = eny[win]
-    return View(owner, lam, wall, nx, ny, np.asarray(C, float), rays, boxes)
+        curved[y0:y1, x0:x1][win] = False
+    return View(owner, lam, wall, nx, ny, np.asarray(C, float), rays, boxes, curved, nz)
 
 
 # --------------------------------------------------------------------------
@@ -372,6 +504,20 @@ class Lighting:
     shadows: bool
 
 
+def _light_blocked(pieces, x, y, z, light, s_max) -> np.ndarray:
+    """(P,) bool: does the ray (x, y, z) + s * light, s in (0, s_max], pass under a curved surface?
+
+    Samples about MARCH_STEP_M apart (3..MARCH_STEPS) from 1.5 mm along it (so a lit surface does not shadow itself).
+    """
+    lx, ly, lz = (float(v) for v in light)
+    span = float(np.max(s_max, initial=0.0)) * np.hypot(lx, ly)
+    t = np.linspace(0.0, 1.0, int(np.clip(np.ceil(span / MARCH_STEP_M), 2, MARCH_STEPS - 1)) + 1)[None, :]
+    s0 = np.minimum(1.5e-3, s_max)
+    s = s0[:, None] + (s_max - s0)[:, None] * t
+    f = shapes.surface_height(pieces, x[:, None] + s * lx, y[:, None] + s * ly)
+    return np.any(z[:, None] + s * lz < f - 1e-4, axis=1)
+
+
 def _shadow(objects: list[Placed], view: View, K, R, light: np.ndarray) -> np.ndarray:
     """(H, W) float32: 1 where the light is blocked, softened by a 3x3 blur."""
     x, y, z = view.points()
@@ -388,8 +534,13 @@ def _shadow(objects: list[Placed], view: View, K, R, light: np.ndarray) -> np.nd
         y0, y1, x0, x1 = box
         zb = z[y0:y1, x0:x1]
         s_max = (h - zb) / lz
-        hit = shapes.any_hit(ob.prims, x[y0:y1, x0:x1], y[y0:y1, x0:x1], lx, ly, 1e-6, s_max)
-        out[y0:y1, x0:x1] = np.maximum(out[y0:y1, x0:x1], hit & (s_max > 1e-6))
+        prims = ob.prims if ob.pieces is None else [pc.prim for pc in ob.pieces]
+        hit = shapes.any_hit(prims, x[y0:y1, x0:x1], y[y0:y1, x0:x1], lx, ly, 1e-6, s_max)
+        hit &= s_max > 1e-6
+        if ob.pieces is not None and hit.any():  # the column is hit: march the light ray against the surface
+            hit[hit] = _light_blocked(ob.pieces, x[y0:y1, x0:x1][hit], y[y0:y1, x0:x1][hit], zb[hit], light,
+                                      s_max[hit])
+        out[y0:y1, x0:x1] = np.maximum(out[y0:y1, x0:x1], hit)
     return cv2.blur(out, (3, 3))
 
 
@@ -406,6 +557,9 @@ def shade(objects: list[Placed], view: View, K, R, table: Texture, lighting: Lig
     x, y, z = view.points()
     lit = np.full(x.shape, max(L[2], 0.0), np.float32)  # tops and the table face up
     lit[view.wall] = np.maximum(view.nx[view.wall] * L[0] + view.ny[view.wall] * L[1], 0.0)
+    cv = view.curved
+    if cv is not None and cv.any():  # curved surfaces: the full normal
+        lit[cv] = np.maximum(view.nx[cv] * L[0] + view.ny[cv] * L[1] + view.nz[cv] * L[2], 0.0)
     if lighting.shadows:
         lit *= 1.0 - _shadow(objects, view, K, R, L)
     light_term = lighting.ambient + (1.0 - lighting.ambient) * lit
@@ -437,7 +591,10 @@ def shade(objects: list[Placed], view: View, K, R, table: Texture, lighting: Lig
             hx, hy, hz = L[0] + vx / vn, L[1] + vy / vn, L[2] + vz / vn
             hn = np.sqrt(hx * hx + hy * hy + hz * hz)
             nx, ny = view.nx[y0:y1, x0:x1][sel], view.ny[y0:y1, x0:x1][sel]
-            ndh = np.where(walls, (nx * hx + ny * hy) / hn, hz / hn)
+            if ob.pieces is None:
+                ndh = np.where(walls, (nx * hx + ny * hy) / hn, hz / hn)
+            else:
+                ndh = (nx * hx + ny * hy + view.nz[y0:y1, x0:x1][sel] * hz) / hn
             spec[y0:y1, x0:x1][sel] = SPECULAR * np.maximum(ndh, 0.0) ** SHININESS * (lit[y0:y1, x0:x1][sel] > 0)
             any_spec = True
     light_term *= exposure

@@ -29,6 +29,7 @@ __all__ = ["render_scene", "Scene", "make_scene", "sample_at", "render_view", "l
 GENERATOR, VERSION = "course_lib.datasets.synthetic", 1  # written into every sample's meta and a build's manifest
 F_DAVIS_PX = 300.0  # focal length at 260 rows; other sizes scale it with the row count
 DARK_ALBEDO = 0.15  # objects with a darker mean albedo lose depth readings
+TABLE_TEXELS = 250_000  # the most texels of a table texture (an oblique view sees a lot of table)
 
 
 @dataclass
@@ -152,11 +153,16 @@ def make_scene(seed, shape, *, families, n_objects, camera_height_m, tilt_deg, t
 
     tex_rng = stream(seed, TEXTURE)
     region = visible_region(rays, C0, 0.0, inset_px=0).buffer(max(0.02, travel_m + 0.01))
-    table, table_pattern = render.table_texture(region.bounds, height / f_px, tex_rng, table_pattern)
+    # texel: the table's pixel size below the camera; an oblique view's far table is seen coarser, so its texture
+    # is capped at TABLE_TEXELS texels (a little blur on the near table of a very oblique view, for the speed)
+    x0, y0, x1, y1 = region.bounds
+    texel = max(height / f_px, float(np.sqrt((x1 - x0) * (y1 - y0) / TABLE_TEXELS)))
+    table, table_pattern = render.table_texture(region.bounds, texel, tex_rng, table_pattern)
     objects, depth_loss = [], {}
     for i, (k, pose, _) in enumerate(placed):
         spec = specs[k]
-        ob = render.Placed(i + 1, spec, shapes.transform_prims(spec.prims, *pose), pose)
+        ob = render.Placed(i + 1, spec, shapes.transform_prims(spec.prims, *pose), pose,
+                           pieces=None if spec.surface is None else shapes.transform_pieces(spec.surface, *pose))
         ob.texture = render.object_texture(spec, (height - spec.height_m) / f_px, tex_rng)
         objects.append(ob)
         dark = float(np.mean(spec.colors[0])) < DARK_ALBEDO
@@ -273,6 +279,7 @@ def scene_meta(scene: Scene, C) -> dict:
         "camera_height_m": float(C[2]),
         "tilt_deg": scene.tilt_deg,
         "tilt_axis_deg": scene.tilt_axis_deg,
+        "framing": scene.framing,
         "camera_R": scene.R.tolist(),
         "camera_C": [float(v) for v in C],
         "table_plane": [float(n_c[0]), float(n_c[1]), float(n_c[2]), float(C[2])],
@@ -283,6 +290,7 @@ def scene_meta(scene: Scene, C) -> dict:
         "size": list(scene.shape),
         "generator": GENERATOR,
         "version": VERSION,
+        **sensor.camera_meta(scene.seed),
         **scene.options,
     }
 
@@ -295,20 +303,54 @@ def render_scene(seed: int, *, size="davis", shape=None, preset=None, framing=No
 
     seed: non-negative int; the same seed (and arguments) give a
     byte-identical sample.  size: 'davis' (260, 346), fx = fy = 300 px, or
-    'cornell' (480, 640), fx = fy = 553.8 px, or an (H, W) pair (fx scales
-    with H); ``shape`` (H, W) overrides size.  The principal point is the
-    image centre.  light: 'light', 'dark' (gain 0.15-0.3, noisier) or
-    'random' (dark one time in three, from the seed).  shadows: cast shadows
-        "framing": scene.framing,
-    (True, False or 'random').  families: the object families to draw from
-    (default all of ``FAMILIES``).  n_objects: an int or an inclusive (low,
-    high) range; objects that do not fit in the view are left out.
-    camera_height_m, tilt_deg: ranges (or fixed values) of the camera's
-    height above the table (m) and tilt from straight down (deg).  touching:
-    None draws (three scenes in ten), True pushes objects against each other,
-    False keeps them 6 mm apart.  max_opening_m: the gripper's largest
-    opening; a part wider than that gets only 'too_wide' negatives.  jaw_m:
-    the jaw (plate) size.  margin_m: the opening beyond each side of the part.
+    'cornell' (480, 640), fx = fy = 553.8 px (Cornell's field of view), or
+    an (H, W) pair (fx scales with H); ``shape`` (H, W) overrides size.  The
+    principal point is the image centre.
+
+    preset: None or 'cornell' (``PRESETS``).  'cornell' renders 480 x 640
+    (unless size or shape says otherwise), on a plain table (the 'plain'
+    pattern: white-ish, faint smooth shading), with the framing drawn per
+    seed half 'far' and half 'close' (GraspLab's choice: Cornell's images
+    are oblique views of one object from about a metre, and close-ups).
+    framing: None (the preset's mix) or one of ``FRAMINGS``:
+
+    * 'table' -- the camera 0.4-0.8 m above the table, tilted 0-4 deg from
+      straight down, 1-5 objects anywhere in view (the generator before
+      framings; with the ten prism families it draws byte for byte the old
+      scenes' geometry);
+    * 'oblique' -- the same heights, tilted 15-45 deg about a random axis;
+    * 'close' -- 1-2 objects filling about U(10, 40) % of the image: the
+      camera height is solved from the objects' footprint area, tilt 0-30;
+    * 'far' -- Cornell's view: the camera U(0.95, 1.1) m from the table
+      along its optical axis, tilted 30-45 deg with the image top the far
+      side (tilt axis 180 +- 15 deg), 1-2 objects in the middle 40 % of the
+      image; at Cornell's field of view the table's range runs from about
+      0.8 m at the bottom to about 1.45 m at the top, an object a few
+      per cent of the frame or less.
+
+    The default (preset None, framing None) is the build's mix: 'table'
+    with probability 0.6, 'oblique' 0.25, 'close' 0.15, drawn from the seed
+    (its own stream, so the rest of the scene draws as in 'table'); most
+    scenes stay near top-down, which keeps the build teachable.
+
+    light: 'light', 'dark' (gain 0.15-0.3, noisier) or 'random' (dark one
+    time in three, from the seed).  shadows: cast shadows (True, False or
+    'random').  families: the object families to draw from (default all of
+    ``FAMILIES``: ten prisms and the curved ``CURVED`` ones: 'bottle' and
+    'marker' lying on their side, 'bowl', 'mug' with a handle).  n_objects:
+    an int or an inclusive (low, high) range (None: the framing's); objects
+    that do not fit in the view are left out.  camera_height_m, tilt_deg:
+    ranges (or fixed values) of the camera's height above the table (m,
+    0.2-2) and tilt from straight down (deg, 0-50); None takes the
+    framing's.  touching: None draws (three scenes in ten), True pushes
+    objects against each other, False keeps them 6 mm apart.
+    max_opening_m: the gripper's largest opening; a part wider than that
+    gets only 'too_wide' negatives.  jaw_m: the jaw (plate) size.
+    margin_m: the opening beyond each side of the part.  table_pattern:
+    None (drawn; the preset's) or one of ``render.TABLE_PATTERNS``.
+
+    Every object lies wholly in view: its footprint is inside the image at
+    the table and at its height (under an oblique view the two differ).
 
     layout: None (the objects are drawn), or a designed scene for tests and
     teaching: a list of dicts, one per object, ``{"family": one of FAMILIES,
@@ -322,35 +364,55 @@ def render_scene(seed: int, *, size="davis", shape=None, preset=None, framing=No
     n_objects and touching are then not used (objects touch where their
     footprints do), and an object not wholly in view raises ValueError.
 
+    Raises ValueError naming the argument (an unknown preset or framing, a
+    tilt beyond 50 deg or one whose rays miss the table, ...).
+
     Returns a dict:
 
-    * ``rgb`` (H, W, 3) uint8; ``depth`` (H, W) float32 metres, noisy, with
-      0.0 where the sensor has no reading (shiny or dark parts, depth
-      edges); ``depth_true`` (H, W) float32 noise-free camera Z;
+    * ``rgb`` (H, W, 3) uint8, sRGB-encoded (IEC 61966-2-1) after the
+      scene's exposure offset and white balance; ``depth`` (H, W) float32
+      metres, a structured-light camera's reading (error growing with Z^2,
+      spatially correlated), 0.0 where it has none (shiny or dark parts,
+      steep surfaces, the projector's shadow beside depth edges: the
+      image-left side of a nearer surface); ``depth_true`` (H, W) float32
+      noise-free camera Z (curved surfaces included);
     * ``K`` 3x3 float64;
     * ``grasps`` (M, 5) float64 positives ``[x, y, w, h, theta]`` (pixels,
-      radians), projected from each grasp's top-surface height; only grasps
-      whose centre pixel shows their object; ``grasp_ids`` (M,) int64 the
-      object id of each;
+      radians), projected through the tilted camera from each grasp's
+      top-surface height (a curved object's highest point: the ridge of a
+      lying cylinder, a rim); only grasps whose centre pixel shows their
+      object; ``grasp_ids`` (M,) int64 the object id of each;
     * ``neg_grasps`` (M', 5), ``neg_grasp_ids`` (M',) (0 for off-object)
       and ``neg_kinds``: list of 'too_wide' / 'wrong_angle' / 'off_object';
     * ``objects``: one dict per object: ``id`` (1..), ``class`` (family),
-      ``class_id``, ``mask`` (H, W) bool visible pixels, ``height_m``,
-      ``pose`` [x_m, y_m, yaw_rad] on the table, ``color`` [r, g, b] 0..255,
-      ``pattern``, ``shiny``, ``depth_loss`` (fraction of pixels unread);
+      ``class_id``, ``mask`` (H, W) bool visible pixels, ``height_m`` (the
+      highest point), ``pose`` [x_m, y_m, yaw_rad] on the table, ``color``
+      [r, g, b] 0..255, ``pattern``, ``shiny``, ``depth_loss`` (fraction
+      of pixels unread);
     * ``instances`` (H, W) uint16 object id per pixel (0 the table);
     * ``meta``: ``source`` 'synthetic', ``seed``, ``light``, ``shadows``,
-      ``gain``, ``camera_height_m``, ``tilt_deg``, ``camera_R`` (table to
-      camera rotation), ``camera_C`` (camera centre, table frame),
-      ``table_plane`` [a, b, c, d] in camera coordinates (unit normal
-      towards the camera, a X + b Y + c Z + d = 0), ``light_dir``,
-      ``touching`` (do two footprints touch), ``size`` and the arguments.
+      ``gain``, ``camera_height_m``, ``tilt_deg``, ``tilt_axis_deg``,
+      ``framing`` (the framing drawn: 'table', 'oblique', 'close' or
+      'far'), ``camera_R`` (table to camera rotation), ``camera_C``
+      (camera centre, table frame), ``table_plane`` [a, b, c, d] in camera
+      coordinates (unit normal towards the camera, a X + b Y + c Z + d =
+      0), ``light_dir``, ``ambient``, ``table_pattern``, ``touching`` (do
+      two footprints touch), ``size``, ``generator``, ``version``,
+      ``rgb_encoding`` 'srgb', ``exposure_ev`` and ``white_balance`` (the
+      camera's exposure offset in stops and its per-channel gains on the
+      linear signal, drawn from the seed), ``depth_sensor`` (the
+      structured-light model's constants, see ``sensor.sense_depth``) and
+      the arguments (max_opening_m, jaw_m, margin_m, touching_mode,
+      families, layout).
 
     >>> s = render_scene(3)
     >>> s["rgb"].shape, s["depth"].dtype, s["grasps"].shape[1]
     ((260, 346, 3), dtype('float32'), 5)
     >>> bool(np.all(s["depth_true"] > 0)), s["meta"]["source"]
     (True, 'synthetic')
+    >>> c = render_scene(3, preset="cornell")
+    >>> c["rgb"].shape, c["meta"]["table_pattern"], c["meta"]["framing"] in ("far", "close")
+    ((480, 640, 3), 'plain', True)
     """
     seed = check_seed(seed)
     shape, kw = scene_args(size, shape, light, shadows, families=families, n_objects=n_objects,

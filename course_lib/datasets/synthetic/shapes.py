@@ -15,6 +15,17 @@ renderer and the grasp labeller ask is the same one, "where does the line
 vectorised over many lines by :func:`line_intervals`.  The camera ray cast,
 the cast shadows and the grasp widths (chords) all use it.
 
+Curved objects (bottle, marker, bowl, mug) are height fields: their top
+surface is ``z = f(x, y)`` over the footprint, solid below it.  ``f`` is the
+upper envelope of a few :class:`Piece` s, each a height profile over one
+primitive: a ``cylinder`` lying along a rect (z = axis + sqrt(r^2 - v^2), v
+across the rect), a ``bowl`` (a spherical inside and a rounded rim over a
+disc), a ``cup`` (an open cylinder: flat inside bottom, flat rim) and an
+``arch`` (a mug handle: an elliptic arch along a rect, round across it).
+``surface_height`` evaluates f; ``render.cast`` ray-marches it.  Their
+``prims`` are what the labeller and the placement see (a bowl's or mug's
+rim is an annulus), and ``height_m`` is their highest point.
+
 Each family builder draws one object in its own frame (origin near the
 middle, metres) and proposes candidate grasps ``(x, y, angle)``; the labeller
 in ``synthetic.labels`` measures the real chord of each and keeps or rejects it.
@@ -46,6 +57,10 @@ __all__ = [
     "capsule",
     "part_index",
     "hsv",
+    "Piece",
+    "surface_height",
+    "transform_pieces",
+    "CURVED",
 ]
 
 _TINY = 1e-12
@@ -98,6 +113,62 @@ def transform_prims(prims: list[Prim], x: float, y: float, yaw: float) -> list[P
         cx, cy = x + c * p.cx - s * p.cy, y + s * p.cx + c * p.cy
         ux, uy = c * p.ux - s * p.uy, s * p.ux + c * p.uy
         out.append(p._replace(cx=float(cx), cy=float(cy), ux=float(ux), uy=float(uy)))
+    return out
+
+
+class Piece(NamedTuple):
+    """One height profile of a curved object's top surface over the primitive ``prim`` (see the module docstring).
+
+    cylinder: z0 the axis height, the radius is prim.b; bowl: z0 the inside
+    bottom, r the inner (rim) radius, h the rim height (rim width prim.a - r,
+    rounded); cup: the same with a flat bottom and a flat rim; arch: z0 the
+    height at the far end (u = +prim.a), h at the near end (u = -prim.a),
+    rounded across with radius prim.b.
+    """
+
+    kind: str
+    prim: Prim
+    z0: float = 0.0
+    r: float = 0.0
+    h: float = 0.0
+
+
+def transform_pieces(pieces, x: float, y: float, yaw: float) -> list[Piece]:
+    """Pieces moved from the object frame to the table by the pose (x, y, yaw)."""
+    return [pc._replace(prim=transform_prims([pc.prim], x, y, yaw)[0]) for pc in pieces]
+
+
+def surface_height(pieces, x, y) -> np.ndarray:
+    """The top surface z = f(x, y) of a curved object (float64, broadcast of x and y); -inf off its footprint."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    out = np.full(np.broadcast(x, y).shape, -np.inf)
+    with np.errstate(invalid="ignore"):
+        for pc in pieces:
+            p = pc.prim
+            rx, ry = x - p.cx, y - p.cy
+            if pc.kind in ("cylinder", "arch"):
+                u, v = rx * p.ux + ry * p.uy, -rx * p.uy + ry * p.ux
+                ok = (np.abs(u) <= p.a) & (np.abs(v) <= p.b)
+                across = np.sqrt(np.maximum(p.b * p.b - v * v, 0.0))
+                if pc.kind == "cylinder":
+                    z = pc.z0 + across
+                else:  # an elliptic arch from h at u = -a down to z0 at u = +a, round across
+                    t = np.clip((u + p.a) / (2 * p.a), 0.0, 1.0)
+                    z = pc.z0 + (pc.h - pc.z0) * np.sqrt(1.0 - t * t) - p.b + across
+            else:  # bowl, cup: over a disc of radius prim.a, inner radius r
+                rr = np.sqrt(rx * rx + ry * ry)
+                ok = rr <= p.a
+                inner = rr <= pc.r
+                if pc.kind == "bowl":
+                    hw = (p.a - pc.r) / 2  # the rim: a half-round of the rim's half-width, top at h
+                    z_rim = pc.h - hw + np.sqrt(np.maximum(hw * hw - (rr - pc.r - hw) ** 2, 0.0))
+                    depth = pc.h - hw - pc.z0  # a spherical inside from the bottom (0, z0) to the rim's foot
+                    rho = (pc.r * pc.r + depth * depth) / (2 * depth)
+                    z_in = pc.z0 + rho - np.sqrt(np.maximum(rho * rho - rr * rr, 0.0))
+                else:
+                    z_in, z_rim = np.full(rr.shape, pc.z0), np.full(rr.shape, pc.h)
+                z = np.where(inner, z_in, z_rim)
+            out = np.where(ok, np.maximum(out, z), out)
     return out
 
 
@@ -292,7 +363,9 @@ class ObjectSpec:
     cap, a book's title band, a plate's rim); wall_color: (3,) albedo of the
     side walls or None (then the walls take the top's texture, a little
     darker); pattern: the texture recipe, one of ``render.PATTERNS``;
-    shiny: a specular surface that loses depth readings.
+    shiny: a specular surface that loses depth readings; surface: None (a
+    prism) or the :class:`Piece` s of a curved object's top surface (then
+    height_m is its highest point).
     """
 
     family: str
@@ -303,6 +376,7 @@ class ObjectSpec:
     pattern: str = "plain"
     wall_color: np.ndarray | None = None
     shiny: bool = False
+    surface: tuple | None = None
 
 
 def hsv(h, s, v) -> np.ndarray:
@@ -469,6 +543,67 @@ def _wrench(rng) -> ObjectSpec:
                       _color(rng, "metal" if metal else "dark")[None], pattern="brushed", shiny=metal)
 
 
+def _bottle(rng) -> ObjectSpec:
+    """A bottle lying on its side: a body cylinder and a thinner neck on the same axis (along x)."""
+    radius, body = rng.uniform(0.022, 0.038), rng.uniform(0.11, 0.18)
+    neck_r, neck = radius * rng.uniform(0.35, 0.5), rng.uniform(0.03, 0.05)
+    x0 = -(body + neck) / 2
+    body_p = rect(x0 + body / 2, 0, body, 2 * radius, part=0)
+    neck_p = rect(x0 + body + neck / 2, 0, neck, 2 * neck_r, part=1)
+    n = int(np.clip(round(body / 0.035), 2, 5))
+    across = _props(_along(body, n, x0 + 0.15 * body, x0 + 0.85 * body), 0.0, np.pi / 2)
+    at_neck = _props(x0 + body + neck / 2, 0.0, np.pi / 2)
+    lengthwise = _props(x0 + body / 2, 0.0, 0.0)
+    glass = rng.random() < 0.5
+    return ObjectSpec("bottle", [body_p, neck_p], 2 * radius, np.concatenate([across, at_neck, lengthwise]),
+                      np.stack([_color(rng, "pale" if glass else "bright"), _color(rng, "bright")]), pattern="plain",
+                      shiny=glass, surface=(Piece("cylinder", body_p, radius), Piece("cylinder", neck_p, radius)))
+
+
+def _marker(rng) -> ObjectSpec:
+    """A marker lying on its side: one cylinder along x, the cap coloured."""
+    length, radius = rng.uniform(0.11, 0.15), rng.uniform(0.007, 0.011)
+    body = rect(0, 0, length, 2 * radius)
+    n = int(np.clip(round(length / 0.025), 3, 6))
+    across = _props(_along(length, n, -0.4 * length, 0.3 * length), 0.0, np.pi / 2)
+    lengthwise = _props(0.0, 0.0, 0.0)
+    return ObjectSpec("marker", [body], 2 * radius, np.concatenate([across, lengthwise]),
+                      np.stack([_color(rng, "bright" if rng.random() < 0.7 else "pale"), _color(rng, "bright")]),
+                      pattern="cap", shiny=rng.random() < 0.3, surface=(Piece("cylinder", body, radius),))
+
+
+def _bowl(rng) -> ObjectSpec:
+    """A bowl: a concave spherical inside and a rounded rim; grasped radially across the rim."""
+    outer, rim = rng.uniform(0.05, 0.075), rng.uniform(0.004, 0.007)
+    height, bottom = rng.uniform(0.04, 0.065), rng.uniform(0.005, 0.01)
+    inner = outer - rim
+    angles = np.linspace(0, 2 * np.pi, 8, endpoint=False) + rng.uniform(0, np.pi / 4)
+    mid = (outer + inner) / 2
+    rim_props = _props(mid * np.cos(angles), mid * np.sin(angles), angles)
+    return ObjectSpec("bowl", [annulus(0, 0, outer, inner)], height, rim_props,
+                      np.stack([_color(rng, "pale" if rng.random() < 0.5 else "any"), _color(rng, "bright")]),
+                      pattern="plain", shiny=rng.random() < 0.3,
+                      surface=(Piece("bowl", disc(0, 0, outer), bottom, inner, height),))
+
+
+def _mug(rng) -> ObjectSpec:
+    """A mug standing up: an open cylinder (flat inside bottom, flat rim) and a handle arch along +x."""
+    outer, wall = rng.uniform(0.032, 0.042), rng.uniform(0.004, 0.006)
+    height, bottom = rng.uniform(0.075, 0.1), rng.uniform(0.006, 0.01)
+    reach, hw = rng.uniform(0.02, 0.03), rng.uniform(0.004, 0.006)
+    inner = outer - wall
+    handle = rect(outer - 0.002 + reach / 2, 0, reach + 0.002, 2 * hw, part=1)
+    mid = (outer + inner) / 2
+    a = np.linspace(0.6, 1.4, 4) * np.pi  # radial across the rim, on the side away from the handle
+    rim_props = _props(mid * np.cos(a), mid * np.sin(a), a)
+    at_handle = _props(outer + reach / 2, 0.0, np.pi / 2)
+    body = _color(rng, "any")
+    return ObjectSpec("mug", [annulus(0, 0, outer, inner), handle], height, np.concatenate([rim_props, at_handle]),
+                      np.stack([body, body * 0.9]), pattern="plain", shiny=rng.random() < 0.3,
+                      surface=(Piece("cup", disc(0, 0, outer), bottom, inner, height),
+                               Piece("arch", handle, 0.45 * height, 0.0, 0.85 * height)))
+
+
 FAMILY_BUILDERS: dict[str, Callable[[np.random.Generator], ObjectSpec]] = {
     "box": _box,
     "book": _book,
@@ -480,8 +615,13 @@ FAMILY_BUILDERS: dict[str, Callable[[np.random.Generator], ObjectSpec]] = {
     "scissors": _scissors,
     "can": _can,
     "wrench": _wrench,
+    "bottle": _bottle,  # the curved families (height fields) come last, so the older class ids stay
+    "marker": _marker,
+    "bowl": _bowl,
+    "mug": _mug,
 }
 FAMILIES: tuple[str, ...] = tuple(FAMILY_BUILDERS)
+CURVED: tuple[str, ...] = ("bottle", "marker", "bowl", "mug")
 
 
 def make_object(family: str, rng: np.random.Generator) -> ObjectSpec:
