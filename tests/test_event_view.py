@@ -19,7 +19,7 @@ import ipywidgets as W
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from PIL import Image
 
@@ -585,3 +585,38 @@ def test_event_window_explorer_n_events_is_the_window_count():
         app.t_end.value = t_end
         t0, t1 = V.window_bounds(app.t_end.value, app.window_us)
         assert app.n_events == _n_events(app.report.value) == np.count_nonzero((ev["t"] >= t0) & (ev["t"] < t1))
+
+
+# ----------------------------------------------------------------- the lin-log joint (notebook 02)
+@settings(max_examples=25, deadline=None)
+@given(gain=st.floats(0.1, 0.3), dlog=st.floats(0.5, 1.0), n_dim=st.integers(0, 48), seed=st.integers(0, 2**16))
+def test_joint_split_same_events_above_the_joint_fewer_below(gain, dlog, n_dim, seed):
+    """48 pixels brightening by the same log step dlog, all lit above the 20 DN joint, dimmed by ``gain``:
+    n_dim of them stay below the joint when dimmed, the others are above it from the start.  Above the
+    joint a dimmed pixel sees the same log change, so it fires floor(dlog / C) events, lit or dimmed; below
+    it the linear response turns dlog into a smaller change, (I1 - I0) / L < ln(I1 / I0): fewer events."""
+    assume(0.01 < dlog / 0.2 % 1 < 0.99)  # off the floor() boundaries of float rounding
+    rng = np.random.default_rng(seed)
+    top = 20.0 / (gain * np.exp(dlog))  # dimmed pixels below it stay below the joint
+    i0 = np.where(np.arange(48) < n_dim, rng.uniform(20.0, top, 48), rng.uniform(20.0 / gain, 250.0, 48))
+    lit = np.stack([i0, i0, i0 * np.exp(dlog)]).reshape(3, 6, 8)
+    s = D.joint_split(lit, lit * gain, np.array([0, 1000, 2000]))
+    n = np.floor(dlog / 0.2)
+    assert s["fraction_below"] == n_dim / 48 and s["mask_below"].sum() == n_dim
+    if n_dim < 48:
+        assert s["light_above"] == s["dark_above"] == n
+    if n_dim > 0:
+        assert s["light_below"] == n and s["dark_below"] < n
+    else:
+        assert np.isnan(s["dark_below"]) and np.isnan(s["light_below"])
+
+
+def test_joint_split_checks_its_arguments():
+    f = np.full((2, 2, 3), 50.0)
+    t = np.array([0, 1000])
+    with pytest.raises(ValueError, match="dark_frames"):
+        D.joint_split(f, f[:, :1], t)
+    with pytest.raises(ValueError, match="lin_log_dn"):
+        D.joint_split(f, f, t, lin_log_dn=0)
+    with pytest.raises(ValueError, match="threshold"):
+        D.joint_split(f, f, t, threshold=-1)

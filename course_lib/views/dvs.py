@@ -37,6 +37,7 @@ __all__ = [
     "draw_event_rate",
     "pixel_trace",
     "pixel_trace_figure",
+    "joint_split",
 ]
 
 #: The DVSEmulator arguments :func:`dvs_view` accepts in ``params``.
@@ -107,6 +108,54 @@ def dvs_events(frames, t_us, params: dict | None = None, light: str | None = Non
         raise ValueError(f"params: unknown emulator parameters {unknown}; expected some of {list(DVS_PARAMS)}")
     seq = _condition_frames(frames, light)
     return DVSEmulator(**params).emulate(seq, np.asarray(t_us))
+
+
+def joint_split(light_frames, dark_frames, t_us, lin_log_dn: float = 20.0, threshold: float = 0.2) -> dict:
+    """Events per pixel of a lit and a dark sequence, split at the lin-log joint.
+
+    light_frames, dark_frames: (T, H, W) linear luminance (DN) of the same
+    scene and motion in the two light conditions; t_us: (T,) int64 µs.  A
+    pixel is *below the joint* when its mean dark luminance is below
+    ``lin_log_dn``.  Both sequences go through the ideal emulator
+    (``DVSEmulator(threshold, threshold, sigma_thres=0, lin_log_dn=...)``,
+    no noise), so the only differences are the light's.  Above the joint the
+    response is ``ln I``: dimming by a gain g shifts it by ``ln g``, every
+    change is the same, and so are the events.  Below it the response is
+    linear, ``ln L + (I - L) / L``: a relative change dI/I moves it by
+    ``(I / L) dI/I``, so the pixel needs ``L / I`` times the contrast per
+    event and fires fewer.
+
+    Returns a dict: ``fraction_below`` (of the pixels), ``light_above``,
+    ``dark_above``, ``light_below``, ``dark_below`` (mean events per pixel of
+    each set; NaN for an empty set) and ``mask_below`` (H, W) bool.
+
+    >>> t = np.array([0, 1000, 2000])
+    >>> lit = np.array([1.0, 1.0, 2.0])[:, None, None] * np.array([[100.0, 40.0]])  # both double: ln 2 = 0.69
+    >>> s = joint_split(lit, lit * 0.25, t)   # dark: 25 -> 50 DN (log) and 10 -> 20 DN (linear: +0.5)
+    >>> float(s["fraction_below"]), s["light_below"], s["dark_below"], s["light_above"], s["dark_above"]
+    (0.5, 3.0, 2.0, 3.0, 3.0)
+    """
+    light = _condition_frames(light_frames, None)
+    dark = _condition_frames(dark_frames, None)
+    if light.shape != dark.shape:
+        raise ValueError(f"dark_frames: shape {dark.shape} differs from light_frames {light.shape}")
+    for name, value in (("lin_log_dn", lin_log_dn), ("threshold", threshold)):
+        if not check_float(value, name, low=0) > 0:
+            raise ValueError(f"{name}: expected a number > 0, got {value!r}")
+    h, w = light.shape[1:]
+    below = dark.mean(axis=0) < lin_log_dn
+
+    def per_pixel(frames):
+        emu = DVSEmulator(threshold, threshold, sigma_thres=0.0, lin_log_dn=lin_log_dn)
+        ev = emu.emulate(frames, np.asarray(t_us))
+        counts = np.bincount(ev["y"].astype(np.int64) * w + ev["x"], minlength=h * w).reshape(h, w)
+        return (float(counts[~below].mean()) if (~below).any() else float("nan"),
+                float(counts[below].mean()) if below.any() else float("nan"))
+
+    light_above, light_below = per_pixel(light)
+    dark_above, dark_below = per_pixel(dark)
+    return {"fraction_below": float(below.mean()), "light_above": light_above, "dark_above": dark_above,
+            "light_below": light_below, "dark_below": dark_below, "mask_below": below}
 
 
 def dvs_view(frames, t_us, params: dict | None = None, light: str | None = None, window_us=None,

@@ -120,8 +120,9 @@ def render_event_sample(seed: int, light: str = "light", *, window_ms: float = E
     the seed's motion stream) along ``direction_deg`` (default drawn).  The
     noise-free luminance is rendered at ``rate_hz`` (use 1 kHz or more) from
     t = 0 and fed to a DVS emulator, in the ``light`` condition: 'light' or
-    'dark', where the emulator sees the dark scene's low luminance, so its
-    intensity-dependent photoreceptor low-pass loses signal events while its
+    'dark', where the emulator sees the dark scene's low luminance: pixels
+    below the lin-log joint (20 DN) respond linearly and fire fewer events,
+    the intensity-dependent photoreceptor low-pass loses a few more, and the
     shot noise, stronger in dark pixels, adds noise events.  The RGB frame is
     taken at t1, the first rendered frame at least ``warmup_ms + window_ms``
     in, and the sample keeps the events of the window
