@@ -137,12 +137,23 @@ class LenzRecipe:
 @dataclass
 class PatchSet:
     """Patches of training rectangles: (N, C, S, S) float32 ``patches`` and bool ``masks``, (N,) int64
-    ``labels`` (1 good, 0 bad, -1 unlabelled) and the number of scenes they came from."""
+    ``labels`` (1 good, 0 bad, -1 unlabelled) and the number of scenes they came from; ``input_shape``
+    ([H, W], the scenes' most common image size) and ``K`` (3x3 list, the mean of the scenes' K)."""
 
     patches: np.ndarray
     masks: np.ndarray
     labels: np.ndarray
     n_scenes: int
+    input_shape: list | None = None
+    K: list | None = None
+
+
+def _geometry(shapes: list, Ks: list) -> tuple[list, list]:
+    """The most common (H, W) of the scenes (the first of equally common ones) and the mean of their K."""
+    values, counts = np.unique(np.array(shapes, dtype=np.int64), axis=0, return_counts=True)
+    first = {tuple(v): i for i, v in reversed(list(enumerate(shapes)))}
+    best = max(range(len(values)), key=lambda k: (counts[k], -first[tuple(values[k])]))
+    return [int(v) for v in values[best]], np.mean(np.array(Ks, dtype=np.float64), axis=0).tolist()
 
 
 # --------------------------------------------------------------------------
@@ -218,6 +229,7 @@ def build_patch_sets(samples, recipe: LenzRecipe, widths_px, heights_px, *, n_ji
     n_unlabelled = recipe.n_unlabelled if n_unlabelled is None else n_unlabelled
     seed = recipe.seed if seed is None else seed
     P, M, Y, n = [], [], [], 0
+    shapes, Ks = [], []
     total = len(samples) if hasattr(samples, "__len__") else None
     for i, s in enumerate(_progress(samples, recipe.progress, desc, total=total)):
         rng = np.random.default_rng([int(seed), i])
@@ -229,10 +241,12 @@ def build_patch_sets(samples, recipe: LenzRecipe, widths_px, heights_px, *, n_ji
         P.append(p)
         M.append(m)
         Y.append(np.concatenate([y, np.full(len(u), -1, np.int64)]))
+        shapes.append(np.shape(s["rgb"])[:2])
+        Ks.append(np.asarray(s["K"], dtype=np.float64))
         n += 1
     if n == 0:
         raise ValueError(f"{desc}: no samples")
-    return PatchSet(np.concatenate(P), np.concatenate(M), np.concatenate(Y), n)
+    return PatchSet(np.concatenate(P), np.concatenate(M), np.concatenate(Y), n, *_geometry(shapes, Ks))
 
 
 # --------------------------------------------------------------------------
@@ -472,7 +486,9 @@ def train_lenz(
     (``grasp_size_grid``) unless ``search`` sets ``widths_px``/``heights_px``.
     log: a callable taking a str (e.g. ``print``) for progress notes.
     Returns the detector; ``detector.info`` records the settings, the patch
-    counts, the seconds each stage took and the validation figures.
+    counts, the seconds each stage took, the validation figures and the
+    training geometry: ``input_shape`` ([H, W], the training images' most
+    common size) and ``K`` (3x3 nested list, the mean of their intrinsics).
     Raises ValueError for no samples, no positive grasp, a bad ``kind`` or
     ``penalty``, or ``share_filters=True`` with ``kind='lenz'``.
 
@@ -536,6 +552,8 @@ def train_lenz(
     seconds["hard_negatives"] = time.perf_counter() - t
 
     info = _training_info(recipe, patch_set.n_scenes, y_lab, n_hard, len(pool), histories)
+    # the training geometry, for evaluating on other cameras (crop and resize to it)
+    info["input_shape"], info["K"] = patch_set.input_shape, patch_set.K
     if val is not None:
         t = time.perf_counter()
         info.update(validate(detector, val_samples, histories, say))
