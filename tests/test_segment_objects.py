@@ -76,22 +76,31 @@ def test_separated_objects_match_the_generator_masks(seed):
         assert _best_iou(segs, obj, s["depth"]) >= 0.9, obj["class"]
 
 
+CURVED = ("bottle", "marker", "bowl", "mug")  # the generator's curved families (issue 10)
+
+
 def test_all_families_mostly_match_the_generator_masks():
-    """Every family, 20 scenes: at least 85 % of the objects reach IoU 0.9, and the median is above 0.95.
+    """Every family, 20 scenes of the default framing mix (top-down, oblique and close views, projector
+    shadows): at least 85 % of the flat-topped objects reach IoU 0.9 and their median is above 0.95; the
+    curved ones (a lying bottle's sides, a mug's handle, a bowl's rim) reach 0.5 each and 0.8 in the median
+    (a mug's or bowl's inside, seen from above, lies a few millimetres above the table: table, by height).
 
     The misses are thin parts 2-3 pixels wide (scissors loops, wrench
-    handles) and shiny metal that lost most of its depth; measured here:
-    90 % reach 0.9 and the median is 0.963.
+    handles), shiny metal that lost most of its depth, and the curved
+    families' sides, which slope down to the table within the noise.
     """
-    ious = []
+    flat, curved = [], []
     for seed in range(20):
         s = sy.render_scene(seed, touching=False)
         segs = _segment(s)
-        ious += [_best_iou(segs, o, s["depth"]) for o in s["objects"] if o["mask"].any()]
-    ious = np.array(ious)
-    assert len(ious) > 40
-    assert np.mean(ious >= 0.9) >= 0.85
-    assert np.median(ious) > 0.95
+        for o in s["objects"]:
+            if o["mask"].any():
+                (curved if o["class"] in CURVED else flat).append(_best_iou(segs, o, s["depth"]))
+    flat = np.array(flat)
+    assert len(flat) > 30
+    assert np.mean(flat >= 0.9) >= 0.85
+    assert np.median(flat) > 0.95
+    assert len(curved) > 5 and min(curved) >= 0.5 and np.median(curved) >= 0.8
 
 
 @pytest.mark.parametrize("seed", range(4))
@@ -530,3 +539,53 @@ def test_objects_with_positive_labels_are_graspable():
             agree += bool(best.graspable)
     assert total >= 20
     assert agree / total >= 0.95, (agree, total)
+
+
+# --------------------------------------------------------------------------
+# oblique, far views (issue 10, section 5: Cornell's camera, ~1 m away and tilted 30-45 deg)
+
+
+def _kinect_distortion(depth, amp=0.008):
+    """A smooth, radial depth distortion, ``Z (1 + amp r^2)`` (r = 1 at the image corners: +0.8 % there, about
+    1.2 cm at 1.45 m), the size a real structured-light sensor's depth distortion has after its calibration."""
+    h, w = depth.shape
+    v, u = np.mgrid[0:h, 0:w]
+    r2 = ((u - (w - 1) / 2) ** 2 + (v - (h - 1) / 2) ** 2) / (((w - 1) / 2) ** 2 + ((h - 1) / 2) ** 2)
+    return np.where(depth > 0, depth * (1 + amp * r2), 0.0).astype(np.float32)
+
+
+def _far_view(seed, n_objects=1):
+    s = sy.render_scene(seed, preset="cornell", framing="far", n_objects=n_objects, touching=False)
+    d = s["depth"][s["depth"] > 0]
+    assert s["meta"]["tilt_deg"] >= 30 and np.percentile(d, 1) < 0.9 and np.percentile(d, 99) > 1.3
+    return s
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("distorted", [False, True])
+def test_oblique_far_view_finds_the_object(seed, distorted):
+    """The 'cornell' preset's far framing: 480 x 640, the camera 0.95-1.1 m away along its axis and tilted
+    30-45 deg (the range runs ~0.8 m at the bottom to ~1.45 m at the top), one object covering well under 5 %
+    of the frame; with and without a smooth depth distortion.  The plane is fitted.  The object's best segment
+    has IoU > 0.5, no segment is more than 3 x the object, and there are at most 2 other segments (noise at
+    1.45 m, where the sensor's disparity steps are 6 mm, is not an object).  The old fixed 3 mm detection
+    height found 20-200 noise segments here."""
+    s = _far_view(seed)
+    depth = _kinect_distortion(s["depth"]) if distorted else s["depth"]
+    segs = segment_objects(s["rgb"], depth, s["K"])
+    (obj,) = s["objects"]
+    assert obj["mask"].mean() < 0.05
+    assert _best_iou(segs, obj, depth) > 0.5
+    assert max(g.n_pixels for g in segs) <= 3 * obj["mask"].sum()
+    assert len(segs) <= 3, [g.n_pixels for g in segs]
+
+
+def test_oblique_far_view_two_objects_apart():
+    """Two objects apart on the far, oblique view: each has its own segment of IoU > 0.5."""
+    for seed in (10, 12):
+        s = _far_view(seed, n_objects=2)
+        segs = segment_objects(s["rgb"], s["depth"], s["K"])
+        for obj in s["objects"]:
+            if obj["mask"].sum() >= 100:
+                assert _best_iou(segs, obj, s["depth"]) > 0.5, (seed, obj["class"])
+        assert len(segs) <= len(s["objects"]) + 2

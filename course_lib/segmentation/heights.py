@@ -19,7 +19,8 @@ import numpy as np
 
 from course_lib.segmentation.geometry import backproject
 
-__all__ = ["plane_sample", "plane_frame", "ray_terms", "plane_coords", "group_percentile", "fill_missing", "foreground"]
+__all__ = ["plane_sample", "plane_frame", "ray_terms", "plane_coords", "group_percentile", "fill_missing", "foreground",
+           "table_surface", "NOISE_K"]
 
 _PLANE_POINTS = 25_000  # the plane is fitted on every s-th row and column, s keeping about this many readings
 _KERNEL = cv2.getStructuringElement(cv2.MORPH_RECT, (3, 3))
@@ -90,7 +91,7 @@ def group_percentile(groups: np.ndarray, values: np.ndarray, n: int, q: float) -
     return out
 
 
-def fill_missing(height: np.ndarray, valid: np.ndarray, rgb: np.ndarray, detect_m: float,
+def fill_missing(height: np.ndarray, valid: np.ndarray, rgb: np.ndarray, detect_m,
                   radius_px: int) -> np.ndarray:
     """``height`` with the missing pixels filled from their neighbourhood (step 2 of the module docstring).
 
@@ -142,7 +143,8 @@ def fill_missing(height: np.ndarray, valid: np.ndarray, rgb: np.ndarray, detect_
     in_hole = np.flatnonzero(large[holes.ravel()])
     c_hole, _ = group_mean(in_hole, holes.ravel()[in_hole])
     ring = np.flatnonzero(ring_of)
-    up = cv2.medianBlur(out, 3).ravel()[ring] > detect_m  # the median: a noisy table reading is not raised
+    detect = np.broadcast_to(np.asarray(detect_m, np.float32), out.shape).ravel()[ring]  # a number or per pixel
+    up = cv2.medianBlur(out, 3).ravel()[ring] > detect  # the median: a noisy table reading is not raised
     raised, table = ring[up], ring[~up]
     c_table, n_table = group_mean(table, ring_of[table])
     # the raised border pixels that look most like the patch: colour distance up to the median
@@ -152,7 +154,10 @@ def fill_missing(height: np.ndarray, valid: np.ndarray, rgb: np.ndarray, detect_
     c_like, n_like = group_mean(like, ring_of[like])
     h_like = group_percentile(ring_of[like], flat_out[like], n, 90.0)
     nearer = np.linalg.norm(c_hole - c_like, axis=1) < np.linalg.norm(c_hole - c_table, axis=1)
-    obj = large & (n_like >= 2) & ((n_table == 0) | nearer)
+    n_raised = np.bincount(g, minlength=n)
+    # an object's surface: it looks like its raised border, or the raised pixels hold most of its border
+    # (a patch that bridges two parts of one object, as a projector shadow across a ring of tape does)
+    obj = large & (n_like >= 2) & ((n_table == 0) | nearer | (n_raised >= 1.5 * n_table))
     fill = np.where(obj, h_like, 0.0).astype(np.float32)
     decided = large[holes]
     out[decided] = fill[holes[decided]]
@@ -177,7 +182,7 @@ def _fill_enclosed_holes(fg: np.ndarray, table_reading: np.ndarray) -> np.ndarra
     return fg | fill[lab]
 
 
-def foreground(h3: np.ndarray, height: np.ndarray, valid: np.ndarray, detect_m: float, max_m: float) -> np.ndarray:
+def foreground(h3: np.ndarray, height: np.ndarray, valid: np.ndarray, detect_m, max_m: float) -> np.ndarray:
     """(H, W) bool, the pixels standing on the table (step 3 of the objects docstring).
 
     h3: the 3 x 3 median of the filled heights; pixels with ``detect_m <
@@ -188,3 +193,49 @@ def foreground(h3: np.ndarray, height: np.ndarray, valid: np.ndarray, detect_m: 
     fg = (h3 > detect_m) & (h3 <= max_m)
     fg = cv2.morphologyEx(fg.astype(np.uint8), cv2.MORPH_CLOSE, _KERNEL).astype(bool)
     return _fill_enclosed_holes(fg, valid & (height <= detect_m))
+
+
+_TABLE_FIT_POINTS = 20_000  # the table surface is fitted on at most about this many readings
+NOISE_K = 3.0  # a pixel stands on the table when its (3 x 3 median) height is NOISE_K noise sigmas above it
+
+
+def table_surface(height: np.ndarray, depth: np.ndarray, valid: np.ndarray, band_m: float,
+                  iterations: int = 3) -> tuple[np.ndarray, float]:
+    """The table's own shape and noise in the heights above the fitted plane: (surface (H, W) float32, s).
+
+    GraspLab's (Wang et al. fit one plane and say no more).  A real table
+    seen obliquely from a metre is not quite the RANSAC plane: the sensor's
+    depth is slightly curved (lens and disparity distortion), the plane was
+    fitted on a subsample, and its noise grows with Z^2.  So the heights of
+    the readings within ``band_m`` of the plane (the table, nearly all of
+    it) get a least-squares quadratic surface in the pixel coordinates,
+    refitted ``iterations`` times on the readings within 3 noise sigmas of
+    the last fit, and the noise is modelled as ``sigma(Z) = s Z^2`` (a
+    structured-light sensor's depth error), s from the median absolute
+    residual over Z^2 (1.4826 MAD, metres per m^2).  Heights minus the
+    surface are heights above the table where it actually is.  With fewer
+    than 200 table readings the surface is 0 and s is 0.
+    """
+    h, w = height.shape
+    ys, xs = np.nonzero(valid & (np.abs(height) < band_m))
+    if len(ys) < 200:
+        return np.zeros(height.shape, np.float32), 0.0
+    step = max(1, len(ys) // _TABLE_FIT_POINTS)
+    ys, xs = ys[::step], xs[::step]
+    u, v = xs / max(w - 1, 1) - 0.5, ys / max(h - 1, 1) - 0.5
+    A = np.stack([np.ones(len(u)), u, v, u * u, u * v, v * v], axis=1)
+    hv = height[ys, xs].astype(np.float64)
+    z2 = depth[ys, xs].astype(np.float64) ** 2
+    keep = np.ones(len(u), bool)
+    coef = np.zeros(6)
+    s = 0.0
+    for _ in range(iterations):
+        if keep.sum() < 200:
+            break
+        coef, *_ = np.linalg.lstsq(A[keep], hv[keep], rcond=None)
+        r = hv - A @ coef
+        s = float(1.4826 * np.median(np.abs(r[keep]) / z2[keep]))
+        keep = np.abs(r) <= np.maximum(3 * s * z2, 1e-4)
+    uu, vv = np.meshgrid(np.arange(w) / max(w - 1, 1) - 0.5, np.arange(h) / max(h - 1, 1) - 0.5)
+    surface = coef[0] + coef[1] * uu + coef[2] * vv + coef[3] * uu * uu + coef[4] * uu * vv + coef[5] * vv * vv
+    return surface.astype(np.float32), s

@@ -9,7 +9,15 @@ step 5 and the :class:`Segment` it returns.
 1. **Table plane.**  :func:`fit_plane_ransac` (unless a plane is given) on a
    regular subsample of the back-projected pixels (every s-th row and
    column, about 25,000 readings), then every reading's height above it,
-   ``h = n . X + d`` with the unit normal n toward the camera.
+   ``h = n . X + d`` with the unit normal n toward the camera.  Then the
+   table as it actually is (``heights.table_surface``, GraspLab's): a
+   quadratic surface in the pixel coordinates fitted to the heights of the
+   readings near the plane (a real sensor's depth is slightly curved, and
+   an oblique, far view magnifies it), subtracted from the heights, and
+   the table's noise as ``sigma(Z) = s Z^2`` (a structured-light sensor's
+   error grows with Z^2).  Every detection height below is at least
+   ``NOISE_K`` (3) sigmas at that pixel's range, so the 6 mm disparity
+   steps at 1.45 m are not objects.
 2. **Missing readings** (0.0).  Each missing pixel takes the height of its
    nearest reading within ``fill_radius_px`` (a cv2 distance transform
    with labels), else the table's; that fills the dropped pixels along
@@ -19,8 +27,8 @@ step 5 and the :class:`Segment` it returns.
    theirs than the surrounding table's (dark and shiny parts lose their
    readings in patches, a pen sometimes across its whole width).
 3. **Foreground.**  Pixels whose 3 x 3 median height is between
-   ``detect_height_m`` (3 mm: three to six noise sigmas after the median
-   at 0.4-0.8 m) and ``max_height_m``, closed with a 3 x 3 kernel; holes
+   the detection height (``detect_height_m``, 3 mm, or 3 noise sigmas at
+   the pixel's range if more) and ``max_height_m``, closed with a 3 x 3 kernel; holes
    enclosed by foreground that hold no table reading are filled.  The
    detection height is below the graspable minimum ``min_height_m`` (1 cm)
    on purpose, so that a flat object is found and reported as too flat
@@ -348,18 +356,29 @@ def segment_objects(rgb, depth, K, plane=None, *, min_height_m: float = 0.01, ma
     frame = heights.plane_frame(plane)
     terms = heights.ray_terms(d.shape, k, frame[0], frame[2], frame[3])
 
-    # 1-2. heights above the table, missing readings filled, noise filtered
+    # 1-2. heights above the table (where the table actually is: its own surface and noise), missing
+    # readings filled, noise filtered
     height = np.where(valid, d * terms[0] + plane[3], 0.0).astype(np.float32)
-    filled = heights.fill_missing(height, valid, np.asarray(rgb), detect_m, lim["fill_radius_px"])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z_table = np.where(terms[0] < 0, -plane[3] / terms[0], 0.0).astype(np.float32)  # the plane's Z per ray
+    surface, s_noise = heights.table_surface(height, d, valid, max(threshold_m, 0.01) * max(
+        1.0, float(np.median(d[valid])) ** 2))
+    height = np.where(valid, height - surface, 0.0).astype(np.float32)
+    # the detection height, per pixel: detect_height_m, or NOISE_K noise sigmas at that range if more
+    detect_px = np.maximum(detect_m, heights.NOISE_K * s_noise * z_table ** 2).astype(np.float32)
+    filled = heights.fill_missing(height, valid, np.asarray(rgb), detect_px, lim["fill_radius_px"])
     h3 = cv2.medianBlur(filled, 3)  # for the mask: keeps parts 2-3 px wide
     hs = cv2.medianBlur(filled, 5)  # for heights and slopes: less noise
 
     # 3. the foreground
-    fg = heights.foreground(h3, height, valid, detect_m, lim["max_height_m"])
+    fg = heights.foreground(h3, height, valid, detect_px, lim["max_height_m"])
 
-    # 4-5. objects
+    # 4-5. objects; the step between touching tops must stand out of the noise at the objects' range
+    z_fg = float(np.median(z_table[fg])) if fg.any() else 0.0
+    jump_m = max(lim["edge_jump_m"], heights.NOISE_K * s_noise * z_fg ** 2)
+    wall_m = max(detect_m, heights.NOISE_K * s_noise * z_fg ** 2)
     if split_touching:
-        labels = touching.label_objects(fg, valid, hs, terms, plane, lim["edge_jump_m"], detect_m, lim["edge_slope"],
+        labels = touching.label_objects(fg, valid, hs, terms, plane, jump_m, wall_m, lim["edge_slope"],
                                         lim["min_area_px"])
     else:
         _, labels = cv2.connectedComponents(fg.astype(np.uint8), connectivity=8)
