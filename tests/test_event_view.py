@@ -1,5 +1,5 @@
 """Tests for event drawing (course_lib.viz), the event views (course_lib.views.dvs and .events), the re-timing
-models (course_lib.event_timing) and the two event widgets.
+models (course_lib.dvs.timing, alias course_lib.event_timing) and the two event widgets.
 
 Widgets are driven the way a student drives them: by setting a control's
 ``.value``; the tests read ``.image.value`` (PNG bytes) and ``.report.value``
@@ -23,7 +23,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from PIL import Image
 
-from course_lib import event_timing as T
+from course_lib.dvs import timing as T
 from course_lib import events as E
 from course_lib import viz, widgets
 from course_lib.views import dvs as D
@@ -620,3 +620,10 @@ def test_joint_split_checks_its_arguments():
         D.joint_split(f, f, t, lin_log_dn=0)
     with pytest.raises(ValueError, match="threshold"):
         D.joint_split(f, f, t, threshold=-1)
+
+
+def test_event_timing_is_an_alias_of_dvs_timing():
+    from course_lib import dvs, event_timing
+
+    for name in T.__all__:
+        assert getattr(event_timing, name) is getattr(T, name) is getattr(dvs.timing, name)

@@ -34,13 +34,17 @@ events, however the stream is cut into calls.
 >>> ev["t"].tolist(), ev["p"].tolist()   # floor(0.5 / 0.2) = 2 ON events at 400 and 800 us
 ([400, 800], [1, 1])
 
-The package has two modules, one idea each: ``emulator`` (the pixel model,
-:class:`DVSEmulator`, ``PRESETS`` and :func:`lin_log`) and ``upsample`` (frame
-interpolation).  Import from ``course_lib.dvs``.
+The package has three modules, one idea each: ``emulator`` (the pixel model,
+:class:`DVSEmulator`, ``PRESETS`` and :func:`lin_log`), ``upsample`` (frame
+interpolation) and ``timing`` (the re-timing models notebook 02 compares the
+emulator with: frame-time and v2e-style stamps, a long exposure; also
+importable as ``course_lib.event_timing``).  Import from ``course_lib.dvs``
+(``dvs.timing.restamp_like_v2e``).
 """
 
 from course_lib.dvs.emulator import FULL_SCALE_DN, PRESETS, DVSEmulator, lin_log
 from course_lib.dvs.upsample import upsample
+from course_lib.dvs import timing  # noqa: E402  (the submodule, as dvs.timing)
 
 __all__ = ["DVSEmulator", "PRESETS", "from_preset", "lin_log", "upsample"]
 

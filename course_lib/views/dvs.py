@@ -11,7 +11,7 @@ arguments.
 The one-pixel view is :func:`pixel_trace` (data) plus
 :func:`pixel_trace_figure` (plot).  The re-timing models it compares against
 (frame-time and v2e-style stamps, a long exposure) are in
-:mod:`course_lib.event_timing`.
+:mod:`course_lib.dvs.timing`.
 """
 
 from __future__ import annotations
@@ -375,7 +375,7 @@ def pixel_trace_figure(trace: dict, stamps: dict | None = None, title: str | Non
     (dashed red and blue steps), the frame times (grey ticks at the bottom)
     and each event as a tick: red ON, blue OFF, at its own time.  stamps:
     optional ``{label: (K,) times in µs}``, other time stamps of the same
-    events (e.g. :func:`course_lib.event_timing.restamp_at_frames`), drawn as
+    events (e.g. :func:`course_lib.dvs.timing.restamp_at_frames`), drawn as
     extra rows of ticks under the trace, so their timing can be compared.
 
     >>> import numpy as np
