@@ -12,7 +12,9 @@ outliers removed (two 4-sigma passes, as in Lenz's code).  Rows:
   channel-first (a non-contiguous (H, W, 7) view, so cv2 copies the whole image
   on every call), then the same re-binarising; no anti-aliasing, no cleaning;
 * the cost of Lenz's second outlier pass: patches/s with two passes beside one
-  (GraspLab's single pass before issue 10), same rectangles, same run.
+  (GraspLab's single pass before issue 10), same rectangles, same run;
+* a search's pattern, 8 calls of 128 rectangles on one image: with the image
+  prepared once (``prepare_patch_source``) beside the plain arrays on every call.
 
 The channels are computed once per image and not timed (the note gives their time).
 """
@@ -64,7 +66,7 @@ def run(quick: bool = False, seed: int = 0) -> list[Row]:
     import time
 
     from course_lib.datasets import load
-    from course_lib.lenz.patches import extract_patches, lenz_channels
+    from course_lib.lenz.patches import extract_patches, lenz_channels, prepare_patch_source
 
     one_core()
     sample = load("tiny")[0]
@@ -78,6 +80,19 @@ def run(quick: bool = False, seed: int = 0) -> list[Row]:
     t_ours = best_time(lambda: extract_patches(ch, g, 24, valid=ok), repeat=3 if quick else 5)
     ours = n / t_ours
     t_one = best_time(lambda: extract_patches(ch, g, 24, valid=ok, outlier_passes=1), repeat=3 if quick else 5)
+
+    rounds = [g[i * 128:(i + 1) * 128] for i in range(8)]
+
+    def plain_rounds():
+        for r in rounds:
+            extract_patches(ch, r, 24, valid=ok)
+
+    def prepared_rounds():
+        src = prepare_patch_source(ch, ok)
+        for r in rounds:
+            extract_patches(src, r, 24)
+
+    t_plain, t_prep = (best_time(f, repeat=3 if quick else 5) for f in (plain_rounds, prepared_rounds))
 
     ch_first = np.ascontiguousarray(ch.transpose(2, 0, 1))
     ok_first = np.ascontiguousarray(ok.transpose(2, 0, 1))
@@ -93,4 +108,6 @@ def run(quick: bool = False, seed: int = 0) -> list[Row]:
             f"peer on {n_peer} rectangles, no anti-aliasing or cleaning"),
         Row("lenz patches/s, 2 outlier passes (Lenz)", ours, "/s", "1 pass (GraspLab before issue 10)", n / t_one,
             True, None, "the second 4-sigma pass recomputes mean and std without the first pass's outliers"),
+        Row("lenz patches: 8 calls x 128, prepared source", 1e3 * t_prep, "ms", "plain arrays on every call",
+            1e3 * t_plain, False, None, "per image; prepare_patch_source does the stack and blur levels once"),
     ]

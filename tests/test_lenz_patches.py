@@ -12,6 +12,7 @@ from course_lib.lenz.patches import (
     extract_patches,
     lenz_channels,
     modality_names,
+    prepare_patch_source,
     wang_channels,
 )
 from course_lib.segmentation.geometry import backproject
@@ -493,3 +494,28 @@ def test_channels_follow_the_one_depth_rule_and_name_the_argument():
         sample_channels(sample, "rgbd")
     with pytest.raises(ValueError, match="^batch:"):
         extract_patches(ch, [[4.0, 3.0, 4.0, 2.0, 0.0]], size=8, valid=ok, batch=0)
+
+
+@settings(max_examples=8, deadline=None)
+@given(seed=st.integers(0, 10_000), kind=st.sampled_from(["lenz", "wang"]))
+def test_prepared_source_gives_byte_identical_patches(seed, kind):
+    """prepare_patch_source does the per-image work once; extract_patches on it equals extract_patches on
+    the arrays, call after call (its blurred levels are cached between calls), for any rectangles and
+    settings, including depth holes and the two outlier passes."""
+    rng = np.random.default_rng(seed)
+    rgb = rng.integers(0, 256, (60, 80, 3)).astype(np.uint8)
+    depth = (0.7 + 0.05 * rng.random((60, 80))).astype(np.float32)
+    depth[rng.random((60, 80)) < 0.1] = 0.0
+    depth[rng.integers(0, 60, 5), rng.integers(0, 80, 5)] = 2.5
+    fn = lenz_channels if kind == "lenz" else wang_channels
+    ch, ok = fn(rgb, depth, K, normals=np.zeros((60, 80, 3)) + [0.1, 0.0, -0.99])
+    src = prepare_patch_source(ch, ok)
+    for call in range(3):
+        g = np.column_stack([rng.uniform(0, 80, 20), rng.uniform(0, 60, 20), rng.uniform(4, 70, 20),
+                             rng.uniform(3, 35, 20), rng.uniform(-np.pi, np.pi, 20)])
+        kw = dict(size=int(rng.choice([8, 24])), antialias=bool(call != 1), outlier_passes=int(rng.choice([1, 2])))
+        P, M = extract_patches(ch, g, valid=ok, **kw)
+        Q, N = extract_patches(src, g, **kw)
+        assert np.array_equal(P, Q) and np.array_equal(M, N)
+    with pytest.raises(ValueError, match="^valid: a PatchSource"):
+        extract_patches(src, g, valid=ok)

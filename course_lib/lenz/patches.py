@@ -85,6 +85,8 @@ __all__ = [
     "wang_channels",
     "sample_channels",
     "extract_patches",
+    "PatchSource",
+    "prepare_patch_source",
     "RGB_TO_YUV",
     "default_normal_channels",
     "default_depth_channel",
@@ -357,6 +359,59 @@ def _remap_into(dst: np.ndarray, src: np.ndarray, X: np.ndarray, Y: np.ndarray) 
         out[...] = got.reshape(out.shape)
 
 
+class PatchSource:
+    """A channel stack prepared once for many :func:`extract_patches` calls on the same image.
+
+    Build it with :func:`prepare_patch_source`.  It holds the checked
+    channels (``channels``, (H, W, C) float32) and validity (``valid``,
+    (H, W, C) bool), the stack that the warp samples (value * valid and the
+    distinct validity planes) and, filled lazily on first use, one
+    Gaussian-blurred copy of that stack per anti-aliasing level.  Passing it
+    to ``extract_patches`` in place of ``channels`` gives byte-identical
+    results to passing the arrays, without redoing that per-image work on
+    every call (a search scores an image in several calls).  The arrays are
+    not copied: do not change them while the source is in use.
+    """
+
+    def __init__(self, channels, valid=None):
+        self.channels = _check_channels(channels)
+        self.valid = _validity(self.channels, valid)
+        self._src, self.plane_of = _source_stack(self.channels, self.valid)
+        self._levels: dict[int, np.ndarray] = {}
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        """(H, W, C) of the channel stack."""
+        return self.channels.shape
+
+    def pyramid(self, level: np.ndarray) -> dict:
+        """{level: the stack pre-blurred for that level}, for each level in ``level`` (cached)."""
+        for lev in np.unique(level):
+            lev = int(lev)
+            if lev not in self._levels:
+                self._levels[lev] = _pyramid(self._src, np.array([lev]))[lev]
+        return {int(lev): self._levels[int(lev)] for lev in np.unique(level)}
+
+    def __repr__(self) -> str:
+        return f"PatchSource(shape={self.shape}, levels cached={sorted(self._levels)})"
+
+
+def prepare_patch_source(channels, valid=None) -> PatchSource:
+    """The per-image part of :func:`extract_patches`, done once: a :class:`PatchSource`.
+
+    channels: (H, W, C) channel stack; valid: (H, W, C) bool or None (every
+    finite entry), as ``extract_patches`` takes them (ValueError likewise).
+
+    >>> ch = np.random.default_rng(0).random((30, 40, 2)).astype(np.float32)
+    >>> src = prepare_patch_source(ch)
+    >>> g = [[20.0, 15.0, 16.0, 8.0, 0.3]]
+    >>> a, b = extract_patches(src, g, size=8, kind='generic'), extract_patches(ch, g, size=8, kind='generic')
+    >>> all(np.array_equal(x, y) for x, y in zip(a, b))
+    True
+    """
+    return PatchSource(channels, valid)
+
+
 def extract_patches(
     channels,
     grasps,
@@ -373,7 +428,10 @@ def extract_patches(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Cut grasp rectangles out of a channel stack as upright, fixed-size patches.
 
-    channels: (H, W, C) float channel stack (``lenz_channels``/``wang_channels``).
+    channels: (H, W, C) float channel stack (``lenz_channels``/``wang_channels``),
+    or a :class:`PatchSource` of one (``prepare_patch_source``: the same
+    results, with the per-image work done once for many calls; ``valid``
+    must then be None).
     grasps: (N, 5) ``[x, y, w, h, theta]`` (pixels, radians; extra columns
     such as a score are ignored; w, h > 0).  size: the patch side (>= 4).
     valid: (H, W, C) bool validity; None: every finite entry is valid.
@@ -443,14 +501,23 @@ def extract_patches(
     >>> P[0, 0, :, 0].tolist()   # opening upward: the step now runs top (x < 14.5) to bottom
     [0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0]
     """
-    ch = _check_channels(channels)
+    if isinstance(channels, PatchSource):
+        if valid is not None:
+            raise ValueError("valid: a PatchSource carries its own validity; pass valid to prepare_patch_source")
+        source = channels
+    else:
+        source = None
+        ch = _check_channels(channels)
     g = as_grasps(grasps, "grasps")[:, :5]
     if np.any(g[:, 2] <= 0) or np.any(g[:, 3] <= 0):
         raise ValueError("grasps: every rectangle needs w > 0 and h > 0")
     size = _check_size(size)
     check_int(batch, "batch", low=1)
     check_int(outlier_passes, "outlier_passes", low=1)
-    ok = _validity(ch, valid)
+    if source is None:
+        ok = _validity(ch, valid)
+    else:
+        ch = source.channels
     if outlier_sigma is not None:
         outlier_sigma = check_float(outlier_sigma, "outlier_sigma")
         if outlier_sigma <= 0:
@@ -462,10 +529,13 @@ def extract_patches(
     masks = np.zeros((n, n_ch, size, size), bool)
     if n == 0:
         return patches, masks
-    src, plane_of = _source_stack(ch, ok)
     scale = np.maximum(g[:, 2], g[:, 3]) / size  # image px per patch px
     level = _antialias_level(scale) if antialias else np.zeros(n, np.int64)
-    pyramid = _pyramid(src, level)
+    if source is None:
+        src, plane_of = _source_stack(ch, ok)
+        pyramid = _pyramid(src, level)
+    else:
+        plane_of, pyramid = source.plane_of, source.pyramid(level)
     # one pyramid level after the other (its copy stays in cache), in small batches (so does each
     # step's work: about 2x faster than 1024 at a time)
     order = np.argsort(level, kind="stable")
