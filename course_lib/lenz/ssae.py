@@ -63,8 +63,9 @@ that largest weight counts it::
 
 with no weighting by the modality's size: a modality of 576 inputs and one
 of 1728 cost the same to use.  lambda is ``l0_scale``.  A weight well above
-``1 / sqrt(lambda)`` costs about ``log(lambda m^2)``, nearly flat in m (L0:
-"used"), one near 0 costs about ``lambda m^2`` (unused); the gradient,
+``1 / sqrt(lambda)`` costs about ``log(lambda m^2)``, which grows only
+logarithmically in m (L0-like: "used"), one near 0 costs about
+``lambda m^2`` (unused); the gradient,
 ``2 lambda m / (1 + lambda m^2)``, is largest at ``m = 1 / sqrt(lambda)``
 and falls off above, so a unit's *weaker* modality is pushed to zero harder
 than its strong one (an L1 pushes both equally).  As in Lenz's released
@@ -72,9 +73,13 @@ MATLAB (``logSumExpL0Cost``), the max is a log-sum-exp soft max of the
 smoothed magnitudes ``g(W) = sqrt(W^2 + eps)`` with ``sharpness`` alpha
 (his ``lseScale``), minus its value at W = 0 so that an unused modality
 costs exactly 0 (:func:`soft_max`: within ``log(n) / alpha`` of the max).
-Where the paper gives no number (``l0_scale``, ``structured_weight``,
-``sharpness`` for our whitened 24 x 24 patches) the defaults are ours: see
-:class:`SparseAutoencoder`.
+Lenz's code sets lseScale 200, l0Scale 1e15 and a coefficient of 0.01 for
+pre-training (300, 5e4 and N * 1e-6 in fine-tuning), for his own scaling of
+the objective and of the weights; for ours (whitened 24 x 24 patches, every
+term divided by D) the defaults ``l0_scale=1e4``, ``structured_weight=0.3``
+and ``sharpness=2000`` are GraspLab's choice: on notebook 05's patches 0.3
+nudges units toward fewer modalities and 3 times that leaves about two per
+unit (see :class:`SparseAutoencoder`).
 
 ``penalty='weighted_l1'`` is GraspLab's own variant (the default before
 issue 10, not Lenz's form): ``sum_j sum_r s_r * max_{k in r} |W_jk|``, an
