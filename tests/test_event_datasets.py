@@ -255,8 +255,8 @@ def test_integer_sizes_draw_the_default_frame_range():
 def test_build_writes_sequences_that_load_sequence_reads_back(seq_build):
     """Each sequence is render_event_sequence of its manifest entry: load_sequence gives back its frames,
     depth, labels (3 decimals in the label files), and per frame exactly the events of
-    t_{k-1} <= t < t_k (half-open, the first window from 0).  Events at the last frame's time are in no
-    window (load_sequence's documented rule); one of seed SEED's sequences has some."""
+    t_{k-1} <= t < t_k (half-open, the first window from 0).  The stream ends before the last frame's time
+    (events at it would be in no window), so the windows hold every event."""
     root = seq_build
     m = _manifest(root)
     assert m["status"] == "complete" and [e["index"] for e in m["sequences"]] == [0, 1]
@@ -264,7 +264,6 @@ def test_build_writes_sequences_that_load_sequence_reads_back(seq_build):
     assert [e["n_frames"] for e in m["sequences"]] == [2, 2]
     assert [p.name for p in datasets.load_sequences(root)] == ["seq_0000", "seq_0001"]
     assert cornell.CornellDataset(root).indices == [0]
-    at_last = []
     for entry in m["sequences"]:
         folder = root / entry["path"]
         assert entry["seed"] == sy.scene_seed(SEED, sy.SEQUENCE_SEED_OFFSET + entry["index"])
@@ -287,10 +286,8 @@ def test_build_writes_sequences_that_load_sequence_reads_back(seq_build):
             assert s["meta"]["light"] == entry["light"] and s["meta"]["source"] == "synthetic-events"
             np.testing.assert_array_equal(s["K"], q["K"])
             t_prev = t1
-        assert q["events"]["t"].max() <= t_prev
-        assert sum(len(s["events"]) for s in samples) == np.count_nonzero(q["events"]["t"] < t_prev)
-        at_last.append(int(np.count_nonzero(q["events"]["t"] == t_prev)))
-    assert max(at_last) > 0  # so the rule at the last frame's time is exercised
+        assert q["events"]["t"].max() < t_prev  # the stream ends before the last frame: no event is in no window
+        assert sum(len(s["events"]) for s in samples) == len(q["events"])
 
 
 def test_build_resumes_sequences_and_grows_or_shrinks_them(seq_build, tmp_path):
