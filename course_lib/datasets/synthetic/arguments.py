@@ -14,9 +14,9 @@ import numpy as np
 from course_lib.checks import MAX_SENSOR_SIDE, check_choice, check_float, check_seed
 from course_lib.datasets.synthetic.shapes import FAMILIES
 
-__all__ = ["SHAPES", "SCENE_DEFAULTS", "FRAMINGS", "PRESETS", "MAX_TILT_DEG", "check_framing", "check_seed", "check_range", "check_number", "check_light", "check_frame_count",
-           "resolve_shape",
-           "check_families", "check_n_objects", "scene_args"]
+__all__ = ["SHAPES", "SCENE_DEFAULTS", "FRAMINGS", "PRESETS", "MAX_TILT_DEG", "check_framing", "check_seed",
+           "check_range", "check_number", "check_light", "check_frame_count", "resolve_shape", "check_families",
+           "check_n_objects", "scene_args"]
 
 SHAPES = {"davis": (260, 346), "cornell": (480, 640)}
 MAX_TILT_DEG = 50.0  # the largest camera tilt from straight down render_scene accepts

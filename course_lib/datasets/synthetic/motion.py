@@ -59,7 +59,9 @@ def render_sequence(seed: int, *, duration_s: float = 0.1, rate_hz: float = 1000
     (default drawn in 10-50 mm/s) along ``direction_deg`` (default drawn;
     0 is table +x, which moves the image content left), as in the NeuroGrasp
     set-up.  ``scene_options`` are render_scene's (families, n_objects,
-    camera_height_m, tilt_deg, touching, max_opening_m, jaw_m, margin_m).
+    camera_height_m, tilt_deg, touching, max_opening_m, jaw_m, margin_m,
+    framing, preset, table_pattern), with render_scene's defaults (the
+    default framing mix; framing='table' keeps the camera near top-down).
 
     Frames are rendered at ``rate_hz`` (use 1 kHz or more for event
     emulation) at t = 0, 1/rate, ... up to ``duration_s`` inclusive; RGB
