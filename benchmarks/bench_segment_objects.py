@@ -13,6 +13,16 @@ Synthetic scenes (``render_scene``, 1-5 objects) at 260 x 346 (DAVIS346) and
   budget of 50 ms per image (a stated budget, not a measured peer).
 
 Each figure is the mean over the scenes of the best of ``repeat`` runs.
+
+Two quality rows beside the issue's targets (issue 10):
+
+* normals coverage: the share of object pixels more than 3 px from a depth
+  edge (``segmentation.geometry.away_from_depth_edges`` on the noise-free
+  depth) that get a finite ``surface_normals`` on the noisy depth, pooled
+  over the scenes, for the default scenes and for the 'cornell' preset's
+  far, oblique framing; beside the target 90 %;
+* graspable scenes: of the scenes with a positive grasp label, the share
+  with at least one graspable segment; beside the target 100 %.
 """
 
 from __future__ import annotations
@@ -69,4 +79,38 @@ def run(quick: bool) -> list[Row]:
         rows.append(Row(f"segment_objects {h}x{w}, plane given", given_ms, "ms",
                         f"budget {BUDGET_NO_PLANE_MS:g} ms (ours)", BUDGET_NO_PLANE_MS, higher_is_better=False,
                         target=1.0, note=note))
+        rows.append(_normals_row(f"{h}x{w}", samples))
+    far = [sy.render_scene(seed, preset="cornell", framing="far") for seed in range(n_scenes)]
+    rows.append(_normals_row("cornell far oblique", far))
+    rows.append(_graspable_row([sy.render_scene(seed) for seed in range(20 if quick else 100)]))
     return rows
+
+
+def normals_coverage(samples) -> float:
+    """Pooled share (%) of the objects' interior pixels (more than 3 px from a depth edge) with a normal."""
+    from course_lib.segmentation import surface_normals
+    from course_lib.segmentation.geometry import away_from_depth_edges
+
+    hit = total = 0
+    for s in samples:
+        ok = np.isfinite(surface_normals(s["depth"], s["K"])[..., 0])
+        for o in s["objects"]:
+            inner = away_from_depth_edges(o["mask"], s["depth_true"])
+            hit, total = hit + int(ok[inner].sum()), total + int(inner.sum())
+    return 100.0 * hit / max(total, 1)
+
+
+def _normals_row(what: str, samples) -> Row:
+    return Row(f"surface_normals coverage of object interiors, {what}", normals_coverage(samples), "%",
+               "target 90 % (issue 10)", 90.0, higher_is_better=True, target=1.0,
+               note=f"{len(samples)} scenes, noisy depth, pixels > 3 px from a depth edge")
+
+
+def _graspable_row(samples) -> Row:
+    from course_lib.segmentation import segment_objects
+
+    with_pos = [s for s in samples if len(s["grasps"])]
+    ok = sum(any(g.graspable for g in segment_objects(s["rgb"], s["depth"], s["K"])) for s in with_pos)
+    return Row("scenes with a positive label that have a graspable segment", 100.0 * ok / max(len(with_pos), 1), "%",
+               "target 100 %", 100.0, higher_is_better=True,
+               note=f"{ok} of {len(with_pos)} default scenes (seeds 0..{len(samples) - 1})")

@@ -13,12 +13,12 @@ crosses a part of the footprint
   take,
 * with room for each finger beside it (``finger_m`` of free table, or the
   hole of a ring, before the next part of the footprint in the strip),
-* whose two faces stand across the closing direction: along the jaw the
-  part's ends move by no more than ``tan(10 deg)`` of the jaw's width, plus
-  one raster cell (so a box corner pinched between the jaws, which would
+* whose two faces stand across the closing direction: the jaws, over
+  their whole width, hold all of the part but ``tan(10 deg)`` of the jaw's
+  width at each end (so a box corner pinched between the jaws, which would
   slip out, is no grasp; a face leaning up to about 20 deg still is),
-* and that the jaws touch over most of their width (two thirds of the
-  strip's rows).
+* and that the jaws touch over their width (all the strip's rows but one,
+  at all but those leaning ends).
 
 The footprint is rasterised in the table plane (cells of ``cell_m``, closed
 over one cell so the gaps between the points of neighbouring pixels do not
@@ -33,7 +33,7 @@ import numpy as np
 __all__ = ["candidate_spans", "N_DIRECTIONS", "FACE_SLOPE"]
 
 N_DIRECTIONS = 18  # closing directions tried, every 10 deg (and the footprint rectangle's two axes)
-FACE_SLOPE = np.tan(np.radians(10.0))  # a face may lean this much from across the closing direction (+ 1 cell)
+FACE_SLOPE = np.tan(np.radians(10.0))  # the part the jaws may leave unheld at each end, per jaw width
 _CLOSE = np.ones((3, 3), np.uint8)
 
 
@@ -57,13 +57,14 @@ def candidate_spans(points_m: np.ndarray, cell_m: float, jaw_m: float, finger_m:
     True
     """
     pts = np.asarray(points_m, np.float64)
-    out = []
     if len(pts) < 3:
         return np.zeros((0, 4))
     k = max(1, int(round(jaw_m / cell_m)))  # rows per jaw
     finger = max(1, int(np.ceil(finger_m / cell_m)))
-    tol = int(round(FACE_SLOPE * k)) + 1  # cells; the + 1 is the raster's own jitter
+    tol = max(1, int(round(FACE_SLOPE * k)))  # cells at each end that the jaws may leave unheld
+    touch = max(1, k - 1)  # rows of the strip that must meet the part where it is held (all but one)
     angles = np.concatenate([np.arange(N_DIRECTIONS) * np.pi / N_DIRECTIONS, np.asarray(extra_angles, float)])
+    out = []
     for ang in angles:
         d = np.array([np.cos(ang), np.sin(ang)])
         p = np.array([-d[1], d[0]])
@@ -71,33 +72,41 @@ def candidate_spans(points_m: np.ndarray, cell_m: float, jaw_m: float, finger_m:
         a0, b0 = a.min() - 2 * cell_m, b.min() - 2 * cell_m
         cols = ((a - a0) / cell_m).astype(np.int64)
         rows = ((b - b0) / cell_m).astype(np.int64)
-        grid = np.zeros((rows.max() + 3, cols.max() + 3), np.uint8)
+        n_cols = cols.max() + 3
+        grid = np.zeros((rows.max() + 3, n_cols), np.uint8)
         grid[rows, cols] = 1
-        grid = cv2.morphologyEx(grid, cv2.MORPH_CLOSE, _CLOSE).astype(bool)
-        n_rows = grid.shape[0]
-        for r in range(0, max(n_rows - k, 0) + 1, max(1, k // 2)):
-            strip = grid[r:r + k]
-            prof = strip.any(axis=0)
-            edges = np.diff(np.concatenate([[0], prof.astype(np.int8), [0]]))
-            starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
-            for i, (s, e) in enumerate(zip(starts, ends)):
-                if i > 0 and s - ends[i - 1] < finger:
-                    continue
-                if i + 1 < len(starts) and starts[i + 1] - e < finger:
-                    continue
-                part = strip[:, s:e]
-                has = part.any(axis=1)
-                if has.sum() < 2 * k / 3:
-                    continue
-                first = np.argmax(part[has], axis=1)
-                last = part.shape[1] - 1 - np.argmax(part[has][:, ::-1], axis=1)
-                if first.max() - first.min() > tol or last.max() - last.min() > tol:
-                    continue
-                # the span from the points themselves (the raster only found the part)
-                sel = (rows >= r) & (rows < r + k) & (cols >= s) & (cols < e)
-                if not sel.any():
-                    continue
-                lo, hi = a[sel].min(), a[sel].max()
-                c = (lo + hi) / 2 * d + (b0 + (r + k / 2) * cell_m) * p
-                out.append([hi - lo, ang, c[0], c[1]])
-    return np.array(out, np.float64).reshape(-1, 4)
+        grid = cv2.morphologyEx(grid, cv2.MORPH_CLOSE, _CLOSE)
+        # each strip of k rows (every k // 2 rows): how many of its rows meet each column
+        cs = np.concatenate([np.zeros((1, n_cols), np.int32), np.cumsum(grid, axis=0, dtype=np.int32)])
+        r0 = np.arange(0, max(grid.shape[0] - k, 0) + 1, max(1, k // 2))
+        count = cs[np.minimum(r0 + k, grid.shape[0])] - cs[r0]  # (n_strips, n_cols)
+        prof = count > 0  # where the strip meets the footprint at all
+        held = count >= touch  # where the jaws would meet it over their width
+        edges = np.diff(np.pad(prof.astype(np.int8), ((0, 0), (1, 1))), axis=1)
+        si, s_col = np.nonzero(edges == 1)
+        ei, e_col = np.nonzero(edges == -1)  # same order: run j of strip i starts at s_col, ends at e_col
+        if not len(si):
+            continue
+        same_prev = np.r_[False, si[1:] == si[:-1]]
+        same_next = np.r_[si[:-1] == si[1:], False]
+        gap_before = np.where(same_prev, s_col - np.r_[0, e_col[:-1]], finger)
+        gap_after = np.where(same_next, np.r_[s_col[1:], 0] - e_col, finger)
+        hc = np.concatenate([np.zeros((len(r0), 1), np.int32), np.cumsum(held, axis=1, dtype=np.int32)], axis=1)
+        n_held = hc[si, e_col] - hc[si, s_col]
+        # faces across the closing direction: the part is held over all but tol cells at each end
+        ok = (gap_before >= finger) & (gap_after >= finger) & (n_held >= (e_col - s_col) - 2 * tol) & (n_held > 0)
+        if not ok.any():
+            continue
+        # the span from the points themselves: per column, the least and largest a of its points
+        cmin = np.full(n_cols, np.inf)
+        cmax = np.full(n_cols, -np.inf)
+        np.minimum.at(cmin, cols, a)
+        np.maximum.at(cmax, cols, a)
+        # a closed-only column (no point) takes its cell's edge
+        edge_lo, edge_hi = a0 + np.arange(n_cols) * cell_m, a0 + (np.arange(n_cols) + 1) * cell_m
+        cmin, cmax = np.where(np.isfinite(cmin), cmin, edge_lo), np.where(np.isfinite(cmax), cmax, edge_hi)
+        lo, hi = cmin[s_col[ok]], cmax[e_col[ok] - 1]
+        mid_b = b0 + (r0[si[ok]] + k / 2) * cell_m
+        centre = ((lo + hi) / 2)[:, None] * d + mid_b[:, None] * p
+        out.append(np.c_[hi - lo, np.full(len(lo), ang), centre])
+    return np.concatenate(out).astype(np.float64) if out else np.zeros((0, 4))

@@ -195,7 +195,7 @@ def foreground(h3: np.ndarray, height: np.ndarray, valid: np.ndarray, detect_m, 
     return _fill_enclosed_holes(fg, valid & (height <= detect_m))
 
 
-_TABLE_FIT_POINTS = 20_000  # the table surface is fitted on at most about this many readings
+_TABLE_FIT_POINTS = 5_000  # the table surface is fitted on at most about this many readings
 NOISE_K = 3.0  # a pixel stands on the table when its (3 x 3 median) height is NOISE_K noise sigmas above it
 
 
