@@ -123,7 +123,9 @@ def test_dark_scenes_lose_events_below_the_joint_and_in_the_slower_low_pass(seed
     * with the 20 DN lin-log joint, dark pixels below it respond linearly, so the same relative change is a
       smaller log change: fewer events in the dark, none lost in the light (all its pixels are above it);
     * the photoreceptor low-pass, whose bandwidth falls with intensity, loses events against the same
-      scene with the low-pass off, and a larger fraction of them in the dark than in the light.
+      scene with the low-pass off, and a larger fraction of them in the dark than in the light.  The test
+      runs it at 100 Hz, a third of the preset's 300 Hz (where the loss is a few per cent), so that the
+      loss stands well above the events its lag moves across the window's edges.
     With the full preset and a still camera there are only noise events, and shot noise is stronger in
     dark pixels (v2e's intensity factor): dark > light."""
     def count(light, **params):
@@ -131,12 +133,12 @@ def test_dark_scenes_lose_events_below_the_joint_and_in_the_slower_low_pass(seed
         return len(sy.render_event_sample(seed, light, emulator=emu)["events"])
 
     n = {(light, cutoff, joint): count(light, cutoff_hz=cutoff, lin_log_dn=joint)
-         for light in ("light", "dark") for cutoff, joint in ((0.0, 0.5), (0.0, 20.0), (300.0, 20.0))}
+         for light in ("light", "dark") for cutoff, joint in ((0.0, 0.5), (0.0, 20.0), (100.0, 20.0))}
     assert abs(n["dark", 0.0, 0.5] - n["light", 0.0, 0.5]) <= 0.01 * n["light", 0.0, 0.5]
     assert n["light", 0.0, 20.0] == n["light", 0.0, 0.5]
     assert n["dark", 0.0, 20.0] < 0.97 * n["dark", 0.0, 0.5]
-    assert n["dark", 300.0, 20.0] < n["dark", 0.0, 20.0]
-    assert n["dark", 300.0, 20.0] / n["dark", 0.0, 20.0] < n["light", 300.0, 20.0] / n["light", 0.0, 20.0]
+    assert n["dark", 100.0, 20.0] < 0.95 * n["dark", 0.0, 20.0]
+    assert n["dark", 100.0, 20.0] / n["dark", 0.0, 20.0] < n["light", 100.0, 20.0] / n["light", 0.0, 20.0] - 0.03
     if seed == 0:
         still = [len(sy.render_event_sample(2, cond, speed_mm_s=0)["events"]) for cond in ("light", "dark")]
         assert still[1] > still[0] > 0
