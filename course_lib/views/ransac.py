@@ -317,8 +317,9 @@ def segmentation_view(sample: dict, plane=None, threshold_m: float = 0.01, seed=
     drawn at the object's height) and labelled with its number and verdict
     ('1: ok', '2: no'; the table says why).  The HTML: one row per segment,
     ``<tr class="segment">``, with its number, pixel count, height (mm),
-    footprint (long x short side of ``min_rect``, mm; the short side is the
-    opening the gripper needs), and verdict in
+    footprint (long x short side of ``min_rect``, mm), the narrowest span a
+    grasp closes on (``Segment.span_m``, mm: the opening the gripper needs),
+    and verdict in
     ``<td class="graspable">yes|no</td><td class="reason">...</td>``; then
     ``<span class="n-segments">`` and ``<span class="n-graspable">``.
 
@@ -353,9 +354,11 @@ def segmentation_view(sample: dict, plane=None, threshold_m: float = 0.01, seed=
         size = f"{1000 * float(s.long_side_m):.0f} x {1000 * float(s.short_side_m):.0f}"
         rows.append(
             f'<tr class="segment"><td>{i + 1}</td><td>{int(s.n_pixels)}</td><td>{1000 * float(s.height_m):.0f}</td>'
-            f"<td>{_html.escape(size)}</td><td class=\"graspable\">{'yes' if s.graspable else 'no'}</td>"
+            f'<td>{_html.escape(size)}</td><td class="span">{1000 * float(s.span_m):.0f}</td>'
+            f"<td class=\"graspable\">{'yes' if s.graspable else 'no'}</td>"
             f'<td class="reason">{_html.escape(str(s.reason))}</td></tr>')
-    head = ("<tr><th>#</th><th>pixels</th><th>height (mm)</th><th>footprint (mm)</th><th>graspable</th>"
+    head = ("<tr><th>#</th><th>pixels</th><th>height (mm)</th><th>footprint (mm)</th><th>narrowest span (mm)</th>"
+            "<th>graspable</th>"
             "<th>reason</th></tr>")
     html = (f'<table class="segments">{head}{"".join(rows)}</table>'
             f'<p><span class="n-segments">{len(segments)}</span> segments, '
