@@ -280,10 +280,11 @@ def _report_rows(args: argparse.Namespace, rows: list[tuple[str, str, list[dict]
     kind = "IoU" if args.criterion == "jaccard" else "overlap"
     head = "".join(f"  {kind} > {t:.2f}" for t in args.iou)
     print(f"top-{args.top_k} accuracy ({args.criterion}, angle < 30 deg), scenes with a positive grasp only:")
-    print(f"  {'set':<34} {'model':<12} {'scenes':>6}{head}")
+    width = max(len(where) for where, _, _ in rows)
+    print(f"  {'set':<{width}} {'model':<12} {'scenes':>6}{head}")
     for where, model, results in rows:
         cells = "".join(f"  {r['accuracy']:>{len(kind) + 7}.3f}" for r in results)
-        print(f"  {where:<34} {model:<12} {results[0]['n_images']:>6}{cells}")
+        print(f"  {where:<{width}} {model:<12} {results[0]['n_images']:>6}{cells}")
 
 
 def _baseline_for(args: argparse.Namespace, train_samples: list):
@@ -369,7 +370,8 @@ def _evaluate_synthetic(args: argparse.Namespace) -> int:
         if args.fresh_scenes is not None:
             test = test[: args.fresh_scenes]
         print(f"fresh-seed test set ({fresh.root}, {_set_seed(fresh) or 'seed unknown'}): {len(test)} scenes with a "
-              f"positive grasp scored ({n_out} without one left out); no training or validation set uses its seed")
+              f"positive grasp scored (of its {len(fresh)} scenes, {n_out} have none and are left out); no training or "
+              "validation set uses its seed")
         if test:
             name = f"fresh test set (set {_set_seed(fresh) or 'seed unknown'})"
             rows.append((name, args.model, _accuracies(args, _predict_all(detector, test, "fresh " + args.model,
