@@ -20,6 +20,9 @@ from course_lib.datasets.synthetic import labels, render_scene
 from course_lib.datasets.synthetic import scene as scene_module
 
 
+PRISMS = ["box", "book", "pen", "plate", "tape", "bracket", "t_tool", "scissors", "can", "wrench"]
+
+
 class _Captured(Exception):
     """Raised by the wrapped grasps_3d to stop render_scene once the labels exist (no rendering needed)."""
 
@@ -91,10 +94,12 @@ def test_positive_openings_within_max_opening_for_any_gripper(seed, max_opening_
 
 def test_projected_positives_measure_at_most_max_opening_on_the_table():
     """The pixel labels too: cast back onto their top's plane, every positive opens <= 8 cm (+ 1 % for the
-    perspective of a rectangle drawn about its projected centre).  Fails on the old rule (up to 8.96 cm)."""
+    perspective of a rectangle drawn about its projected centre).  Fails on the old rule (up to 8.96 cm).
+    The flat-topped families only: their grasps sit on the top, at the object's height_m (a curved family's
+    grasp may sit lower, on a bottle's neck)."""
     worst = []
     for seed in range(30):
-        s = render_scene(seed)
+        s = render_scene(seed, families=PRISMS)
         if not len(s["grasps"]):
             continue
         h = {o["id"]: o["height_m"] for o in s["objects"]}

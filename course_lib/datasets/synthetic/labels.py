@@ -156,6 +156,9 @@ def _label_object(ob, dr, cand, collides, max_opening_m, margin_m) -> tuple[Gras
     """One object's positives, and its 'too_wide' and 'wrong_angle' negatives in that order."""
     h = ob.spec.height_m
     cx, cy, angle, width, ok = cand
+    # the surface height at each proposal: the family's own (a bottle's neck is below its body), else the top's
+    grasp_z = getattr(ob.spec, "grasp_z", None)
+    z = np.full(len(cx), h) if grasp_z is None else np.broadcast_to(np.asarray(grasp_z, float), (len(cx),))
     ok = ok & ~collides
     # the gripper opens to the chord plus the margin on each side; that whole opening must fit (issue 10:
     # testing the chord alone let 7 % of positives open up to 9 cm on an 8 cm gripper)
@@ -164,7 +167,7 @@ def _label_object(ob, dr, cand, collides, max_opening_m, margin_m) -> tuple[Gras
     pos, neg = [], []
     for sel, kind, bucket in ((fits, "positive", pos), (wide, "too_wide", neg)):
         n = int(sel.sum())
-        bucket.append(Grasps3D(np.c_[cx[sel], cy[sel], np.full(n, h)], angle[sel], width[sel] + 2 * margin_m,
+        bucket.append(Grasps3D(np.c_[cx[sel], cy[sel], z[sel]], angle[sel], width[sel] + 2 * margin_m,
                                np.full(n, ob.id), np.full(n, kind)))
     ob_pos = pos[-1]
 
@@ -176,7 +179,7 @@ def _label_object(ob, dr, cand, collides, max_opening_m, margin_m) -> tuple[Gras
         w2 = width[picks] + 2 * margin_m
         bad = np.isfinite(l2) & (np.maximum(-l2, h2) > w2 / 2 - margin_m / 2)
         n = int(bad.sum())
-        neg.append(Grasps3D(np.c_[cx[picks][bad], cy[picks][bad], np.full(n, h)], a2[bad], w2[bad],
+        neg.append(Grasps3D(np.c_[cx[picks][bad], cy[picks][bad], z[picks][bad]], a2[bad], w2[bad],
                             np.full(n, ob.id), np.full(n, "wrong_angle")))
 
     # too wide: if the shape gave none, an opening wider than the gripper can open, on the object
