@@ -172,6 +172,11 @@ def test_model_geometry_reads_the_detector_then_its_checkpoint_then_the_default(
     assert shape == (260, 346) and src == "synthetic_default"
     np.testing.assert_allclose(K, [[300, 0, 172.5], [0, 300, 129.5], [0, 0, 1]])
     assert cr.model_geometry(WithInfo())[::2] == ((120, 160), "checkpoint")
+
+    class Unrecorded:
+        info = {"input_shape": None, "K": None}  # a checkpoint trained before the geometry was recorded
+
+    assert cr.model_geometry(Unrecorded())[2] == "synthetic_default"
     assert cr.model_geometry(WithGeometry())[::2] == ((60, 80), "detector")
 
 

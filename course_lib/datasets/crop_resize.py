@@ -287,7 +287,7 @@ def model_geometry(detector) -> tuple[tuple[int, int], np.ndarray, str]:
         checks.check_K(geo["K"], "detector.input_geometry['K']")
         return shape, np.array(geo["K"], dtype=np.float64), "detector"
     info = getattr(detector, "info", None)
-    if isinstance(info, dict) and "input_shape" in info and "K" in info:
+    if isinstance(info, dict) and info.get("input_shape") is not None and info.get("K") is not None:
         shape = _check_shape(info["input_shape"], "detector.info['input_shape']")
         checks.check_K(info["K"], "detector.info['K']")
         return shape, np.array(info["K"], dtype=np.float64), "checkpoint"
