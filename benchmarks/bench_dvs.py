@@ -9,12 +9,14 @@ Every figure beside it says "v2e re-impl".  Both run on one thread
 (``python -m benchmarks`` pins torch and numpy to one), on the same frames,
 with the same parameters.
 
-Modes, each timed as the best of a few runs:
+Modes, each timed as the best process CPU time of a few runs, ours and the
+peer's alternately (so that the load of a shared machine falls on both alike;
+both are single-threaded, and CPU time leaves out the waits for a core):
 
 * **1 kHz**: ``synthetic.render_sequence`` frames at 1 kHz (a camera sliding
   over a tabletop at 150 mm/s), 1 s (0.1 s with ``--quick``);
 * **30 Hz**: the same scene rendered at 30 Hz (video rate, no upsampling),
-  1 s (0.5 s quick): edges jump pixels between frames, so pixels fire
+  2 s (1 s quick): edges jump pixels between frames, so pixels fire
   several events per interval;
 * each with v2e's **'clean'** and **'noisy'** parameter presets
   (``DVSEmulator.from_preset``; the peer gets the same numbers).
@@ -26,6 +28,8 @@ per-pixel log-linear ramps with closed-form crossings ``t_k = k C / |r|``.
 """
 
 from __future__ import annotations
+
+import time
 
 import numpy as np
 
@@ -76,15 +80,30 @@ def _counts(ev, shape) -> np.ndarray:
     return np.bincount(ev["y"].astype(np.int64) * shape[1] + ev["x"], minlength=shape[0] * shape[1])
 
 
+def _best_pair(ours, peer, repeat: int) -> tuple[float, float]:
+    """Best CPU times (s) of two callables, run alternately ``repeat`` times.
+
+    Process CPU time, not wall time: both run on one thread, and on a shared
+    machine the wall clock also counts the time spent waiting for a core.
+    """
+    best = [float("inf"), float("inf")]
+    for _ in range(repeat):
+        for i, fn in enumerate((ours, peer)):
+            t0 = time.process_time()
+            fn()
+            best[i] = min(best[i], time.process_time() - t0)
+    return best[0], best[1]
+
+
 def _speed_rows(frames, t, mode: str, repeat: int) -> list[Row]:
     rows = []
     for preset in ("clean", "noisy"):
         params = DVSEmulator.from_preset(preset, seed=1).params
         n_ours = len(DVSEmulator(**params).emulate(frames, t))
         n_peer = len(V2EReimplEmulator.from_params(params, seed=1).emulate(frames, t))
-        s_ours = best_time(lambda: DVSEmulator(**params).emulate(frames, t), repeat=repeat)
-        s_peer = best_time(lambda: V2EReimplEmulator.from_params(params, seed=1).emulate(frames, t), repeat=repeat)
-        rows.append(Row(f"dvs {mode} {preset}: emulate", s_ours, "s", PEER, s_peer, higher_is_better=False,
+        s_ours, s_peer = _best_pair(lambda: DVSEmulator(**params).emulate(frames, t),
+                                    lambda: V2EReimplEmulator.from_params(params, seed=1).emulate(frames, t), repeat)
+        rows.append(Row(f"dvs {mode} {preset}: emulate (CPU s)", s_ours, "s", PEER, s_peer, higher_is_better=False,
                         target=3.0, note=(f"{len(frames)} frames 260x346, v2e's '{preset}' preset in both; "
                                           f"{n_ours} vs {n_peer} events; peer re-implements v2e's EventEmulator, "
                                           "v2e itself cannot be installed here")))
@@ -98,8 +117,9 @@ def run(quick: bool) -> list[Row]:
     duration = 0.1 if quick else 1.0
     seq = sy.render_sequence(0, duration_s=duration, speed_mm_s=150.0)  # 1 kHz, 260 x 346 float32 DN
     frames, t = seq["frames"], seq["t_us"]
-    seq30 = sy.render_sequence(0, duration_s=0.5 if quick else 1.0, rate_hz=30.0, speed_mm_s=150.0)
-    rows = _speed_rows(frames, t, "1 kHz", repeat) + _speed_rows(seq30["frames"], seq30["t_us"], "30 Hz", repeat)
+    seq30 = sy.render_sequence(0, duration_s=1.0 if quick else 2.0, rate_hz=30.0, speed_mm_s=150.0)
+    rows = (_speed_rows(frames, t, "1 kHz", max(repeat, 2))
+            + _speed_rows(seq30["frames"], seq30["t_us"], "30 Hz", 3 if quick else 5))  # short runs: more repeats
 
     # counts: equal fixed thresholds (sigma 0), noise off; the two lin-logs differ only below 20 DN
     ours = DVSEmulator(sigma_thres=0.0).emulate(frames, t)

@@ -405,8 +405,10 @@ class DVSEmulator:
             k = np.arange(1, total + 1) - np.repeat(np.cumsum(n) - n, n)
             frac = (k * c[owner] - (sign * d0)[owner]) / rate[owner]
             fire, pol = fire[owner], pol[owner]
-        tau = np.clip(frac * dt, 0.0, dt)
-        t = t0 + np.floor(tau + 0.5).astype(np.int64)
+        tau = frac * dt
+        np.minimum(np.maximum(tau, 0.0, out=tau), dt, out=tau)  # clip to [0, dt] (np.clip's own steps, less overhead)
+        tau += 0.5
+        t = t0 + np.floor(tau, out=tau).astype(np.int64)  # rounded half up
         return t, fire, pol
 
     def _shot_noise(self, inten: np.ndarray, t0: int, dt: int, interval: int):
