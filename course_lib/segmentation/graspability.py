@@ -32,7 +32,7 @@ import numpy as np
 
 __all__ = ["candidate_spans", "N_DIRECTIONS", "FACE_SLOPE"]
 
-N_DIRECTIONS = 18  # closing directions tried, every 10 deg (and the footprint rectangle's two axes)
+N_DIRECTIONS = 12  # closing directions tried, every 15 deg (and the footprint rectangle's two axes)
 FACE_SLOPE = np.tan(np.radians(10.0))  # the part the jaws may leave unheld at each end, per jaw width
 _CLOSE = np.ones((3, 3), np.uint8)
 

@@ -57,7 +57,7 @@ step 5 and the :class:`Segment` it returns.
    in the upper half of its height projected onto the table plane, and
    whether some grasp fits (:mod:`course_lib.segmentation.graspability`,
    GraspLab's reading of Wang's size test): the narrowest *span*, over
-   closing directions every 10 deg, of a part of the footprint that a
+   closing directions every 15 deg, of a part of the footprint that a
    strip as wide as the jaws crosses, with room for a finger (1 cm) on
    each side and faces across the closing direction.  An L-bracket is
    taken across an arm, a roll of tape across its wall (a finger in the
