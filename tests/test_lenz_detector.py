@@ -168,6 +168,80 @@ def test_fallback_searches_every_segment_only_when_none_is_graspable(detector):
     assert strict.searched([a, c]) == []
 
 
+class _MaskSeg:
+    def __init__(self, mask, graspable):
+        self.mask, self.graspable = mask, graspable
+
+
+def test_table_sized_segments_are_never_searched(detector, tiny):
+    """Issue 10 (oblique, far views): segmentation may return table-sized segments, and the old fallback
+    searched them when nothing was graspable, so the top grasp could land in an image corner, off every
+    object.  Now a segment over ``max_segment_fraction`` of the image is the table: with a small object
+    beside it only the object is searched, and with the table alone there is nothing to search and predict
+    returns no grasp (fails on the old code: it searched both)."""
+    s = a_scene(tiny)
+    shape = s["depth"].shape
+    table = np.zeros(shape, bool)
+    table[:, : shape[1] * 3 // 4] = True  # 75 % of the image, corners included
+    obj = np.zeros(shape, bool)
+    obj[150:175, 250:300] = True
+    big, small = _MaskSeg(table, False), _MaskSeg(obj, False)
+    assert detector.searched([big, small]) == [small]
+    assert detector.searched([big, _MaskSeg(obj, True)])[0].mask is obj
+    for search in ("cascade", "closed_loop", "exhaustive"):
+        p = detector.predict(s, search, segments=[big, small])
+        assert len(p) and np.all(mask_fraction(p[:, :5], obj) >= 0.5), search
+        ex = detector.explain(s, search, segments=[big])
+        assert ex.predictions.shape == (0, 6) and ex.stats["n_segments"] == 0 and ex.stats["n_evaluations"] == 0
+    everything = LenzDetector(detector.whitening, detector.small, detector.large, search={"segments": "all"})
+    assert everything.searched([big, small]) == [big, small]
+    with pytest.raises(ValueError, match="max_segment_fraction"):
+        LenzDetector(detector.whitening, detector.small, detector.large, search={"max_segment_fraction": 1.5})
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_oblique_far_cornell_views_get_grasps_on_the_objects(detector, seed):
+    """A 'cornell'-sized scene seen obliquely from a metre away (objects a few % of the frame): every
+    returned grasp lies at least half on a searched segment, no searched segment is table-sized, and the
+    top grasp's centre lies on (within 3 px of) an object of the scene."""
+    import cv2
+
+    from course_lib.datasets.synthetic import render_scene
+
+    s = render_scene(seed, size="cornell", tilt_deg=35.0, camera_height_m=1.0)
+    segs = detector.segments(s)
+    used = detector.searched(segs)
+    objects = np.logical_or.reduce([o["mask"] for o in s["objects"]])
+    assert objects.mean() < 0.1  # far: the objects are a few % of the frame
+    p = detector.predict(s, "closed_loop", segments=segs)
+    if not used:  # segmentation found nothing to search: no grasp, never a guess off the objects
+        assert p.shape == (0, 6)
+        return
+    assert all(np.mean(sg.mask) <= detector.search["max_segment_fraction"] for sg in used)
+    union = np.logical_or.reduce([sg.mask for sg in used])
+    assert len(p) and np.all(mask_fraction(p[:, :5], union) >= 0.5)
+    near = cv2.dilate(objects.astype(np.uint8), np.ones((7, 7), np.uint8)).astype(bool)
+    x, y = np.rint(p[0, :2]).astype(int)
+    assert near[y, x]
+
+
+def test_batched_and_unbatched_scoring_give_equal_scores(detector, tiny):
+    """The searches share one scoring path: scoring rectangles in one call (the exhaustive window, in
+    chunks) or a few at a time (the closed loop's rounds) gives the same probabilities, and the loop's
+    recorded first-stage scores are the small network's scores of those rectangles in one batch."""
+    s = a_scene(tiny)
+    ch, ok = detector.channels(s)
+    g = detector.candidates(detector.segments(s), ch.shape[:2])[:700]
+    whole = detector.score(ch, ok, g, "large")
+    parts = np.concatenate([detector.score(ch, ok, g[i:i + 37], "large") for i in range(0, len(g), 37)])
+    alone = np.array([detector.score(ch, ok, g[i:i + 1], "large")[0] for i in range(0, len(g), 50)])
+    assert np.allclose(whole, parts, rtol=1e-6, atol=1e-9)
+    assert np.allclose(whole[::50], alone, rtol=1e-6, atol=1e-9)
+    fs = detector.explain(s, "closed_loop").result.first_stage
+    net = detector.search["closed_loop_net"]
+    assert np.allclose(detector.score(ch, ok, fs[:, :5], net), fs[:, 5], rtol=1e-6, atol=1e-9)
+
+
 # --------------------------------------------------------------------------
 # checkpoints
 

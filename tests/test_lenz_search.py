@@ -419,3 +419,87 @@ def test_both_votes_need_the_two_networks_to_agree():
     # `at` votes for other rectangles over the given ones' neighbourhoods
     assert np.allclose(neighbourhood_vote(g, hill, step, at=g[spike]), neighbourhood_vote(g, hill, step)[spike])
     assert neighbourhood_vote(g, hill, step, at=np.zeros((0, 5))).shape == (0,)
+
+
+# --------------------------------------------------------------------------
+# the fast paths of the closed loop (issue 10: wall-clock), each held to its plain form
+
+
+def test_mask_fraction_on_a_stack_of_masks_equals_each_mask_alone():
+    """One call over every segment of an image (an (S, H, W) stack and each rectangle's segment) gives what
+    ``mask_fraction`` gives each rectangle on its own mask; so does ``valid_candidates``."""
+    shape = (90, 120)
+    masks = [bar_mask(shape, x=(10, 60), y=(20, 40)), ellipse_mask(shape, (85, 60), (25, 12), 30),
+             bar_mask(shape, x=(30, 50), y=(10, 80))]  # the last overlaps the first
+    rng = np.random.default_rng(5)
+    g = np.column_stack([rng.uniform(0, 120, 300), rng.uniform(0, 90, 300), rng.uniform(4, 40, 300),
+                         rng.uniform(3, 15, 300), rng.uniform(-np.pi / 2, np.pi / 2, 300)])
+    seg = rng.integers(0, 3, 300)
+    one = np.array([mask_fraction(g[i:i + 1], masks[seg[i]])[0] for i in range(len(g))])
+    assert np.array_equal(mask_fraction(g, np.stack(masks), segment=seg), one)
+    ok = np.array([valid_candidates(g[i:i + 1], masks[seg[i]], shape)[0] for i in range(len(g))])
+    assert np.array_equal(valid_candidates(g, np.stack(masks), shape, segment=seg), ok)
+    assert 0 < ok.sum() < len(ok)
+    with pytest.raises(ValueError, match="segment"):
+        mask_fraction(g, np.stack(masks), segment=seg[:5])
+    with pytest.raises(ValueError, match="segment"):
+        mask_fraction(g, np.stack(masks), segment=seg + 3)
+
+
+def test_corners_inside_agrees_with_to_corners():
+    """The closed loop's corner test computes the corners of ``course_lib.grasp.to_corners`` without building
+    them: the same floats, so the same answer, also on rectangles that touch the image edge exactly."""
+    from course_lib.lenz.search import corners_inside
+
+    rng = np.random.default_rng(2)
+    n = 20000
+    g = np.column_stack([rng.uniform(-5, 60, n).round(1), rng.uniform(-5, 60, n).round(0),
+                         rng.integers(1, 30, n).astype(float), rng.integers(1, 20, n).astype(float),
+                         rng.choice(np.deg2rad(np.arange(-90, 90, 15)), n)])
+    c = to_corners(g)
+    h, w = 50, 55
+    ref = np.all((c[..., 0] >= 0) & (c[..., 0] <= w - 1) & (c[..., 1] >= 0) & (c[..., 1] <= h - 1), axis=1)
+    assert np.array_equal(corners_inside(g, (h, w)), ref)
+    edge = np.array([[2.0, 1.0, 4.0, 2.0, 0.0], [52.0, 48.0, 4.0, 2.0, 0.0], [53.0, 48.0, 4.0, 2.0, 0.0]])
+    assert corners_inside(edge, (h, w)).tolist() == [True, True, False]  # corners on 0 and on W - 1 count
+
+
+def test_vectorised_mixture_sampling_matches_the_plain_loop():
+    """``_sample_mixture`` draws every component at once; for one component (no grid) it draws the very numbers
+    the plain per-component loop draws, so the two return the same rectangles.  With several components each
+    gets its count (or fewer), only valid rectangles, on its own segment."""
+    from course_lib.lenz import closed_loop as cl
+
+    shape = (120, 160)
+    masks = {0: bar_mask(shape, x=(30, 130), y=(48, 72)), 1: ellipse_mask(shape, (60, 25), (20, 8), 0)}
+    comp = cl._Component(np.array([80.0, 60.0, math.radians(80), math.log(24), math.log(8)]),
+                         np.array([6.0, 4.0, 0.3, 0.2, 0.1]), 1.0, 0)
+    fast = cl._sample_mixture([comp], np.array([40]), masks, shape, 0.5, np.random.default_rng(7))
+    plain = cl._sample_mixture_plain([comp], np.array([40]), masks, shape, 0.5, np.random.default_rng(7))
+    assert np.array_equal(fast[0], plain[0]) and np.array_equal(fast[1], plain[1]) and len(fast[0]) == 40
+    other = cl._Component(np.array([60.0, 25.0, 0.0, math.log(14), math.log(6)]),
+                          np.array([3.0, 2.0, 0.2, 0.1, 0.1]), 1.0, 1)
+    g, seg = cl._sample_mixture([comp, other], np.array([30, 12]), masks, shape, 0.5, np.random.default_rng(1))
+    assert np.bincount(seg, minlength=2).tolist() == [30, 12]
+    for k in (0, 1):
+        assert np.all(valid_candidates(g[seg == k], masks[k], shape))
+
+
+def test_coarse_seeds_are_valid_cells_of_the_coarse_grid():
+    """Round 0 draws its grid seeds from the coarse grid (twice the step, every other angle) without testing
+    every cell: they are distinct, valid cells of that grid, as many as asked, and seeded."""
+    from course_lib.lenz import closed_loop as cl
+
+    shape = (120, 160)
+    m = bar_mask(shape, x=(30, 130), y=(48, 72))
+    cfg = cl._loop_settings(shape, n_iter=5, elite_frac=0.15, n_samples=96, n_grid_seed=48, max_components=4,
+                            n_complete=0, angles_deg=DEFAULT_ANGLES_DEG, widths_px=(9.2, 15.6, 29.8),
+                            heights_px=(8.0,), step_px=None, snap_to_grid=True, min_mask_fraction=0.5, pad_px=20.0)
+    coarse = sliding_window_candidates([m], shape, angles_deg=list(DEFAULT_ANGLES_DEG)[::2],
+                                       step_px=2 * cfg.step, widths_px=(9.2, 15.6, 29.8), heights_px=(8.0,))
+    bbox = (30, 48, 130, 72)
+    a = cl._coarse_seeds(m, bbox, cfg, np.random.default_rng(0))
+    b = cl._coarse_seeds(m, bbox, cfg, np.random.default_rng(0))
+    cells = {tuple(np.round(r, 6)) for r in coarse}
+    assert len(a) == 48 and np.array_equal(a, b) and len(coarse) > 48
+    assert len({tuple(np.round(r, 6)) for r in a}) == 48 and all(tuple(np.round(r, 6)) in cells for r in a)

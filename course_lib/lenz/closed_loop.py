@@ -60,6 +60,7 @@ from course_lib.lenz.search import (
     SearchResult,
     check_image_shape,
     checked_scores,
+    grid_cells,
     lenz_step_px,
     positive_values,
     ranked_result,
@@ -240,8 +241,13 @@ class _Grid:
 
     def snap(self, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(N, 5) rectangles moved to their nearest cell, pairs with w < h dropped; and their (N,) int64 keys."""
+        out, key, _ = self.snap_rows(g)
+        return out, key
+
+    def snap_rows(self, g: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`snap`, plus the (N,) positions in ``g`` of the rows kept."""
         if len(g) == 0:
-            return np.zeros((0, 5)), np.zeros(0, np.int64)
+            return np.zeros((0, 5)), np.zeros(0, np.int64), np.zeros(0, np.int64)
         ix = np.rint(g[:, 0] / self.step).astype(np.int64)
         iy = np.rint(g[:, 1] / self.step).astype(np.int64)
         it = np.argmin(np.abs(normalize_angle(g[:, 4, None] - self.theta[None, :])), axis=1)
@@ -250,7 +256,7 @@ class _Grid:
         out = np.column_stack([ix * self.step, iy * self.step, self.widths[iw], self.heights[ih], self.theta[it]])
         ok = (out[:, 2] >= out[:, 3]) & (ix >= 0) & (iy >= 0)
         key = (((ix * 8192 + iy) * 64 + it) * 64 + iw) * 64 + ih
-        return out[ok], key[ok]
+        return out[ok], key[ok], np.flatnonzero(ok)
 
 
 def _new_cells(g: np.ndarray, key: np.ndarray, seen: set) -> tuple[np.ndarray, np.ndarray]:
@@ -287,6 +293,8 @@ class _LoopSettings:
     pad_px: float
     grid: "_Grid | None"
     min_std: np.ndarray
+    sizes: np.ndarray  # (S, 2) the (w, h) pairs with w >= h
+    coarse_theta: np.ndarray  # the seeds' coarse grid: every other angle
 
 
 def _loop_settings(image_shape, *, n_iter, elite_frac, n_samples, n_grid_seed, max_components, n_complete,
@@ -306,10 +314,21 @@ def _loop_settings(image_shape, *, n_iter, elite_frac, n_samples, n_grid_seed, m
     if not (math.isfinite(step) and step > 0):
         raise ValueError(f"step_px: expected a positive number of pixels or None, got {step_px!r}")
     heights = positive_values(heights_px, "heights_px")
+    widths = positive_values(widths_px, "widths_px")
+    sizes = np.array([(w, h) for w in widths for h in heights if w >= h])
+    if len(sizes) == 0:
+        raise ValueError(f"widths_px, heights_px: no pair with w >= h in {widths_px!r} x {heights_px!r}")
+    angles = np.asarray(angles_deg, dtype=np.float64).ravel()
+    if angles.size == 0 or not np.all(np.isfinite(angles)):
+        raise ValueError(f"angles_deg: expected one or more finite angles in degrees, got {angles_deg!r}")
+    coarse_theta = np.unique(normalize_angle(np.deg2rad(angles[::2])))
+    pad = float(pad_px)
+    if not (math.isfinite(pad) and pad >= 0):
+        raise ValueError(f"pad_px: expected a number of pixels >= 0, got {pad_px!r}")
     grid = _Grid(step, angles_deg, widths_px, heights) if snap_to_grid else None
     min_std = grid.min_std() if grid is not None else _MIN_STD
     return _LoopSettings(shape, n_iter, elite_frac, n_samples, n_grid_seed, max_components, n_complete, frac,
-                         step, angles_deg, widths_px, heights, pad_px, grid, min_std)
+                         step, angles_deg, widths_px, heights, pad, grid, min_std, sizes, coarse_theta)
 
 
 def _keep_new(g: np.ndarray, mask: np.ndarray, cfg: _LoopSettings, seen: set) -> np.ndarray:
@@ -324,19 +343,30 @@ def _keep_new(g: np.ndarray, mask: np.ndarray, cfg: _LoopSettings, seen: set) ->
     return g
 
 
+def _coarse_seeds(mask, bbox, cfg: _LoopSettings, rng: np.random.Generator) -> np.ndarray:
+    """``n_grid_seed`` valid cells drawn at random (uniformly, without repeats) from the coarse grid on one
+    segment: twice the centre step, every other angle.  The cells are visited in a random order and
+    tested for validity a few at a time, so the many cells that are never drawn are never tested."""
+    cells = grid_cells(mask, bbox, cfg.shape, cfg.coarse_theta, cfg.sizes, 2 * cfg.step, cfg.pad_px)
+    if cfg.n_grid_seed == 0 or len(cells) == 0:
+        return np.zeros((0, 5))
+    order = rng.permutation(len(cells))
+    chosen, chunk = [], 2 * cfg.n_grid_seed
+    for start in range(0, len(order), chunk):
+        idx = order[start:start + chunk]
+        chosen.append(idx[valid_candidates(cells[idx], mask, cfg.shape, cfg.frac)])
+        if sum(len(c) for c in chosen) >= cfg.n_grid_seed:
+            break
+    return cells[np.sort(np.concatenate(chosen)[:cfg.n_grid_seed])]
+
+
 def _seed_round(regions, cfg: _LoopSettings, rng: np.random.Generator, seen: set):
     """Round 0, per segment: :func:`geometry_seeds` and ``n_grid_seed`` cells drawn from a coarse grid
     (twice the step, every other angle).  Returns the (M, 5) candidates and their (M,) segments."""
     seeds, seed_seg = [], []
-    for index, mask, _ in regions:
+    for index, mask, bbox in regions:
         g = geometry_seeds(mask, cfg.heights)
-        coarse = sliding_window_candidates([mask], cfg.shape, angles_deg=list(cfg.angles_deg)[::2],
-                                           step_px=2 * cfg.step, widths_px=cfg.widths_px, heights_px=cfg.heights,
-                                           min_mask_fraction=cfg.frac, pad_px=cfg.pad_px)
-        if len(coarse) > cfg.n_grid_seed:
-            coarse = coarse[np.sort(rng.choice(len(coarse), cfg.n_grid_seed, replace=False))]
-        g = np.concatenate([g, coarse])
-        g = g[valid_candidates(g, mask, cfg.shape, cfg.frac)] if len(g) else g
+        g = np.concatenate([g[valid_candidates(g, mask, cfg.shape, cfg.frac)], _coarse_seeds(mask, bbox, cfg, rng)])
         g = _keep_new(g, mask, cfg, seen)
         seeds.append(g)
         seed_seg.append(np.full(len(g), index, np.int64))
@@ -358,10 +388,11 @@ def _update_elites(elites: tuple, cand, cand_seg, s, index: int, elite_frac: flo
 
 
 def _next_round(cand, cand_seg, s, elites: dict, masks: dict, cfg: _LoopSettings, rng, seen: set):
-    """Rounds 1..n_iter: per segment, update its elites, fit a mixture to them and draw the next
-    candidates.  ``elites`` is updated in place.  Returns ``(candidates, segments, fitted)``, with
-    ``fitted`` the history entries of the Gaussians, or None when no segment has elites."""
-    comps_all, new_g, new_seg, elite_rows = [], [], [], []
+    """Rounds 1..n_iter: per segment, update its elites and fit a mixture to them; then draw the next
+    candidates from every segment's mixture at once (``n_samples`` per segment).  ``elites`` is updated in
+    place.  Returns ``(candidates, segments, fitted)``, with ``fitted`` the history entries of the
+    Gaussians, or None when no segment has elites."""
+    comps_all, counts, elite_rows = [], [], []
     for index in masks:
         if not (cand_seg == index).any() and len(elites[index][0]) == 0:
             continue
@@ -369,13 +400,13 @@ def _next_round(cand, cand_seg, s, elites: dict, masks: dict, cfg: _LoopSettings
         e_g, e_s = elites[index]
         comps = _fit_components(e_g, e_s, np.full(len(e_g), index, np.int64), cfg.max_components, cfg.step,
                                 cfg.min_std)
-        g_new, s_new = _sample_mixture(comps, masks, cfg.shape, cfg.frac, cfg.n_samples, rng, cfg.grid, seen)
         comps_all += comps
+        counts.append(_allocate(np.array([c.weight for c in comps]), cfg.n_samples))
         elite_rows.append(np.column_stack([e_g, e_s]))
-        new_g.append(g_new)
-        new_seg.append(s_new)
     if not comps_all:
         return None, None, None
+    new_g, new_seg = _sample_mixture(comps_all, np.concatenate(counts), masks, cfg.shape, cfg.frac, rng,
+                                     cfg.grid, seen)
     fitted = {
         "elites": np.concatenate(elite_rows),
         "means": _from_params(np.array([c.mean for c in comps_all])),
@@ -383,7 +414,7 @@ def _next_round(cand, cand_seg, s, elites: dict, masks: dict, cfg: _LoopSettings
         "weights": np.array([c.weight for c in comps_all]),
         "component_segment": np.array([c.segment for c in comps_all], dtype=np.int64),
     }
-    return np.concatenate(new_g), np.concatenate(new_seg), fitted
+    return new_g, new_seg, fitted
 
 
 def closed_loop_search(
@@ -431,7 +462,8 @@ def closed_loop_search(
     the segment's mixture, each cluster's share in proportion to its
     elites' summed score.  A drawn rectangle is kept
     only if valid (:func:`valid_candidates` on its cluster's segment, with
-    ``min_mask_fraction``); invalid ones are redrawn (up to 6 tries) and
+    ``min_mask_fraction``); invalid ones are redrawn (up to 4 tries, drawing 2, 4, 8 and 16 times
+    what is still missing) and
     never scored.
 
     snap_to_grid (GraspLab's addition, not Wang's): every rectangle is moved to its nearest cell of the
@@ -505,56 +537,119 @@ def closed_loop_search(
     res.first_stage = np.column_stack([g, s]) if len(g) else np.zeros((0, 6))
     return res
 
+def _refused_code(key: np.ndarray, seg: np.ndarray) -> np.ndarray:
+    """Negative codes of (cell, segment) pairs found invalid, kept in the same ``seen`` set as the scored
+    cells' (non-negative) keys."""
+    return -(key * 65536 + seg) - 1  # segment positions < 65536; keys < 2**47 (the grid key layout)
+
+
+def _valid_on_segments(g: np.ndarray, seg: np.ndarray, masks: dict, shape, frac: float) -> np.ndarray:
+    """(N,) bool: :func:`valid_candidates` of each rectangle on its own segment ``masks[seg[i]]``, in one call."""
+    if len(g) == 0:
+        return np.zeros(0, bool)
+    used = np.unique(seg)
+    if len(used) == 1:
+        return valid_candidates(g, masks[int(used[0])], shape, frac)
+    stack = np.stack([masks[int(i)] for i in used])
+    return valid_candidates(g, stack, shape, frac, segment=np.searchsorted(used, seg))
+
+
 def _neighbours(g, s, seg, n_best: int, grid: _Grid, masks: dict, shape, frac: float, seen: set):
-    """The valid, not yet scored grid cells within one step (x, y, angle) of the n_best best cells."""
+    """The valid, not yet scored grid cells within one step (x, y, angle) of the n_best best cells,
+    in the order of the best cells (each cell once, for the first best cell it neighbours)."""
     best = np.argsort(-s, kind="stable")[:n_best]
     dt = float(np.mean(np.diff(grid.theta))) if len(grid.theta) > 1 else 0.0
     offsets = np.array([(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1)
                         if (i, j, k) != (0, 0, 0)], dtype=np.float64)
-    out, owner = [], []
-    for b in best:
-        c = np.repeat(g[b][None, :], len(offsets), axis=0)
-        c[:, 0] += offsets[:, 0] * grid.step
-        c[:, 1] += offsets[:, 1] * grid.step
-        c[:, 4] = normalize_angle(c[:, 4] + offsets[:, 2] * dt)
-        c, key = grid.snap(c)
-        ok = valid_candidates(c, masks[int(seg[b])], shape, frac)
-        c, key = _new_cells(c[ok], key[ok], seen)
-        seen.update(int(q) for q in key)
-        out.append(c)
-        owner.append(np.full(len(c), int(seg[b]), np.int64))
-    if not out:
+    if len(best) == 0:
         return np.zeros((0, 5)), np.zeros(0, np.int64)
-    return np.concatenate(out), np.concatenate(owner)
+    c = np.repeat(g[best], len(offsets), axis=0)
+    owner = np.repeat(seg[best], len(offsets)).astype(np.int64)
+    off = np.tile(offsets, (len(best), 1))
+    c[:, 0] += off[:, 0] * grid.step
+    c[:, 1] += off[:, 1] * grid.step
+    c[:, 4] = normalize_angle(c[:, 4] + off[:, 2] * dt)
+    c, key, rows = grid.snap_rows(c)
+    owner = owner[rows]
+    ok = _valid_on_segments(c, owner, masks, shape, frac)
+    c, key, owner = c[ok], key[ok], owner[ok]
+    _, first = np.unique(key, return_index=True)
+    first = np.sort(first)
+    first = first[np.array([int(k) not in seen for k in key[first]], dtype=bool)]
+    seen.update(int(q) for q in key[first])
+    return c[first], owner[first]
 
 
-def _sample_mixture(comps: list[_Component], masks: dict, shape, frac: float, n: int,
+def _sample_mixture(comps: list[_Component], counts: np.ndarray, masks: dict, shape, frac: float,
                     rng: np.random.Generator, grid: _Grid | None = None, seen: set | None = None,
-                    tries: int = 6) -> tuple[np.ndarray, np.ndarray]:
-    """n valid rectangles from the mixture (fewer if redrawing keeps failing), with their segments.
-    With a grid, each is snapped to its cell and only cells not yet in ``seen`` are kept (and added)."""
+                    tries: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    """``counts[k]`` valid rectangles from each component k (fewer if redrawing keeps failing), with their
+    segments, grouped by component.  With a grid, each is snapped to its cell and only cells not yet in
+    ``seen`` are kept (and added).
+
+    Every component is drawn at once (twice what it still needs, then the valid ones in draw order), so
+    a round costs a few numpy calls per try, not a Python loop over components (``_sample_mixture_plain``
+    is the per-component version, kept beside it for reading; a test holds the two together)."""
     if not comps:
         return np.zeros((0, 5)), np.zeros(0, np.int64)
-    counts = _allocate(np.array([c.weight for c in comps]), n)
+    mean = np.array([c.mean for c in comps])
+    std = np.array([c.std for c in comps])
+    comp_seg = np.array([c.segment for c in comps], dtype=np.int64)
+    need = np.asarray(counts, dtype=np.int64).copy()
+    got_g, got_c = [], []
+    for attempt in range(tries):
+        if not (need > 0).any():
+            break
+        comp = np.repeat(np.arange(len(comps)), (2 << attempt) * np.maximum(need, 0))  # 2x, 4x, 8x, ...
+        g = _from_params(mean[comp] + std[comp] * rng.standard_normal((len(comp), 5)))
+        g[:, 2:4] = np.maximum(g[:, 2:4], MIN_SIDE_PX)
+        key = None
+        if grid is not None:  # the first draw of each cell, of the cells not scored or refused before
+            g, key, rows = grid.snap_rows(g)
+            comp = comp[rows]
+            _, first = np.unique(key, return_index=True)
+            first = np.sort(first)
+            g, comp, key = g[first], comp[first], key[first]
+            known = np.fromiter(seen, np.int64, len(seen))
+            fresh = ~np.isin(key, known) & ~np.isin(_refused_code(key, comp_seg[comp]), known)
+            g, comp, key = g[fresh], comp[fresh], key[fresh]
+        ok = _valid_on_segments(g, comp_seg[comp], masks, shape, frac)
+        if key is not None:  # an invalid cell stays invalid for its segment: never test it again
+            seen.update(int(q) for q in _refused_code(key[~ok], comp_seg[comp[~ok]]))
+            key = key[ok]
+        g, comp = g[ok], comp[ok]
+        # the first need[k] of component k, in draw order
+        order = np.argsort(comp, kind="stable")
+        g, comp = g[order], comp[order]
+        key = key[order] if key is not None else None
+        starts = np.searchsorted(comp, np.arange(len(comps)))
+        rank = np.arange(len(comp)) - starts[comp]
+        take = rank < need[comp]
+        if key is not None:
+            seen.update(int(q) for q in key[take])
+        got_g.append(g[take])
+        got_c.append(comp[take])
+        need -= np.bincount(comp[take], minlength=len(comps))
+    g, comp = np.concatenate(got_g), np.concatenate(got_c)
+    order = np.argsort(comp, kind="stable")
+    return g[order], comp_seg[comp[order]]
+
+
+def _sample_mixture_plain(comps: list[_Component], counts: np.ndarray, masks: dict, shape, frac: float,
+                          rng: np.random.Generator, tries: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    """The readable form of :func:`_sample_mixture` without a grid: per component, draw 2, 4, 8, ... times
+    what it still needs from its Gaussian and keep the valid ones, up to ``tries`` times.  It draws the same
+    numbers in the same order when one component is sampled, so for one component the two agree."""
     out, seg = [], []
     for comp, k in zip(comps, counts):
         got = np.zeros((0, 5))
-        for _ in range(tries):
+        for attempt in range(tries):
             need = int(k) - len(got)
             if need <= 0:
                 break
-            p = comp.mean + comp.std * rng.standard_normal((2 * need, 5))
-            g = _from_params(p)
+            g = _from_params(comp.mean + comp.std * rng.standard_normal(((2 << attempt) * need, 5)))
             g[:, 2:4] = np.maximum(g[:, 2:4], MIN_SIDE_PX)
-            if grid is not None:
-                g, key = grid.snap(g)
-                ok = valid_candidates(g, masks[comp.segment], shape, frac)
-                g, key = _new_cells(g[ok], key[ok], seen)
-                g, key = g[:need], key[:need]
-                seen.update(int(q) for q in key)
-            else:
-                g = g[valid_candidates(g, masks[comp.segment], shape, frac)][:need]
-            got = np.concatenate([got, g])
+            got = np.concatenate([got, g[valid_candidates(g, masks[comp.segment], shape, frac)][:need]])
         out.append(got)
         seg.append(np.full(len(got), comp.segment, np.int64))
     return np.concatenate(out), np.concatenate(seg)

@@ -7,13 +7,17 @@ sparse autoencoder and fine-tuned on labelled grasps, and by taking the best.
 
 1. **Objects**: ``course_lib.segmentation.segment_objects`` (RANSAC table
    plane, Wang et al. 2016); the search covers the segments it calls
-   graspable.  Its test is the footprint's minimum-area rectangle, which is
-   too strict for L-shaped brackets, tape rings and touching objects (their
-   arms and rims fit the gripper, the rectangle does not: 18 of 100 scenes
-   of the small synthetic set have no graspable segment), so when no
-   segment passes the detector searches every segment and lets the network
-   decide (``search['segments'] = 'fallback'``, the default; 'graspable' is
-   Wang's rule, 'all' searches everything).
+   graspable (Wang's rule, ``search['segments'] = 'graspable'``).  The
+   default, ``'fallback'``, is GraspLab's: segments that cover more than
+   ``search['max_segment_fraction']`` (a quarter) of the image are taken
+   for the table or the background and never searched (on oblique, far
+   views segmentation can return table-sized segments, and a grasp found
+   there lies off every object); of the rest, the graspable ones are
+   searched, or, when none is graspable, all of them, and the network
+   decides.  When nothing is left (segmentation found no object), there
+   is nothing to search and ``predict`` returns no grasp, a (0, 6) array:
+   the detector never guesses a grasp off the objects.  ``'all'``
+   searches every segment.
 2. **Channels**: ``course_lib.lenz.patches.lenz_channels`` (depth, YUV,
    surface normals; ``kind='wang'``: Wang's RGB, XYZ, normals).
 3. **Candidates** (``course_lib.lenz.search``): Lenz's sliding window (12
@@ -93,7 +97,8 @@ from course_lib.lenz.patches import extract_patches, sample_channels
 from course_lib.lenz.scorer import GraspScorer, scorer_from_state, scorer_state
 from course_lib.lenz.whitening import WhiteningStats, whiten
 
-__all__ = ["DEFAULT_CHECKPOINT", "DEFAULT_SEARCH", "SEARCHES", "LenzDetector", "Explanation"]
+__all__ = ["DEFAULT_CHECKPOINT", "DEFAULT_SEARCH", "SEARCHES", "LenzDetector", "Explanation",
+           "segment_image_fraction"]
 
 # moved (issue 9): the training recipe to course_lib.lenz.training, its rectangles to
 # course_lib.lenz.rectangles, evaluate_detector to course_lib.lenz.evaluation; still importable from here
@@ -124,6 +129,7 @@ DEFAULT_SEARCH = {
     "pad_px": 20.0,
     "min_mask_fraction": 0.5,
     "segments": "fallback",  # 'graspable' | 'all' | 'fallback'
+    "max_segment_fraction": 0.25,  # 'fallback': a segment covering more of the image is the table, not an object
     "n_rerank": 100,  # the cascade and the closed loop: large-net re-scores
     "vote": True,  # rank the re-scored finalists by their neighbourhood vote (False: Lenz's arg-max)
     "vote_small": True,  # ... averaged with the small net's vote over all it scored (cascade, small-driven loop)
@@ -144,6 +150,21 @@ _CHUNK = 1024  # rectangles scored at a time: patches of 1024 x 7 x 24 x 24 stay
 # --------------------------------------------------------------------------
 # the detector
 # --------------------------------------------------------------------------
+
+
+def segment_image_fraction(segment) -> float:
+    """The share of the image a segment's mask covers, in [0, 1] (0.0 for a segment without a mask).
+
+    segment: a ``course_lib.segmentation.Segment`` (or anything with an (H, W) bool ``mask``), or a mask.
+
+    >>> m = np.zeros((10, 10), bool); m[:5, :4] = True
+    >>> segment_image_fraction(m)
+    0.2
+    """
+    mask = getattr(segment, "mask", segment)
+    if mask is None or not hasattr(mask, "shape") or np.ndim(mask) != 2 or np.size(mask) == 0:
+        return 0.0
+    return float(np.count_nonzero(mask)) / float(np.size(mask))
 
 
 @dataclass
@@ -231,12 +252,27 @@ class LenzDetector:
         return segment_objects(sample["rgb"], sample["depth"], sample["K"], seed=0)
 
     def searched(self, segments: list) -> list:
-        """The segments the search covers, by ``search['segments']`` (see the module docstring)."""
+        """The segments the search covers, by ``search['segments']`` (see the module docstring).
+
+        'graspable' (Wang's rule): the graspable ones.  'all': every one.
+        'fallback' (the default, GraspLab's): the graspable ones that look
+        like objects, else every one that looks like an object, where a
+        segment looks like an object when its mask covers at most
+        ``search['max_segment_fraction']`` of the image (a larger one is
+        taken for the table or the background, as segmentation returns on
+        oblique, far views: it is never searched, so no grasp lands on it).
+        An empty list means there is nothing to search: ``predict`` then
+        returns no grasp, (0, 6).
+        """
         rule = self.search["segments"]
         graspable = [s for s in segments if getattr(s, "graspable", True)]
-        if rule == "graspable" or (rule == "fallback" and graspable):
+        if rule == "graspable":
             return graspable
-        return list(segments)
+        if rule == "all":
+            return list(segments)
+        limit = self.search["max_segment_fraction"]
+        objects = [s for s in segments if segment_image_fraction(s) <= limit]
+        return [s for s in objects if getattr(s, "graspable", True)] or objects
 
     def score(self, channels: np.ndarray, valid: np.ndarray, grasps, net: str = "large") -> np.ndarray:
         """Probabilities that rectangles are good grasps, by one network.

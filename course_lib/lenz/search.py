@@ -45,6 +45,7 @@ True
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
@@ -53,7 +54,7 @@ import cv2
 import numpy as np
 
 from course_lib.checks import check_float, check_int
-from course_lib.grasp import as_grasps, normalize_angle, to_corners
+from course_lib.grasp import as_grasps, normalize_angle
 from course_lib.lenz.vote import neighbourhood_vote
 
 __all__ = [
@@ -76,6 +77,7 @@ __all__ = [
     "positive_values",
     "search_regions",
     "corners_inside",
+    "grid_cells",
     "checked_scores",
     "ranked_result",
 ]
@@ -201,17 +203,26 @@ def grasp_size_grid(grasps, n_widths: int = 7, n_heights: int = 2):
     return grid(g[:, 2], n_widths), grid(g[:, 3], n_heights)
 
 
+@functools.lru_cache(maxsize=8)
 def _sample_offsets(k: int) -> tuple[np.ndarray, np.ndarray]:
-    """(k*k,) offsets in units of the side, cell centres of a k x k grid over [-0.5, 0.5]^2."""
+    """(k*k,) offsets in units of the side, cell centres of a k x k grid over [-0.5, 0.5]^2 (read-only,
+    computed once per k: every search round asks for them)."""
     t = (np.arange(k) + 0.5) / k - 0.5
     u, v = np.meshgrid(t, t, indexing="xy")
-    return u.ravel(), v.ravel()
+    u, v = u.ravel(), v.ravel()
+    u.flags.writeable = False
+    v.flags.writeable = False
+    return u, v
 
 
-def mask_fraction(grasps, mask, samples_per_side: int = 8) -> np.ndarray:
+def mask_fraction(grasps, mask, samples_per_side: int = 8, segment=None) -> np.ndarray:
     """Fraction of each rectangle that lies on ``mask``, by point sampling.
 
-    grasps: (N, 5) rectangles (pixels, radians).  mask: (H, W) bool.
+    grasps: (N, 5) rectangles (pixels, radians).  mask: (H, W) bool; or,
+    with ``segment``, (S, H, W) bool, one mask per segment, and segment the
+    (N,) index in it of each rectangle's mask (so one call serves every
+    segment of an image; the result is that of each rectangle on its own
+    mask).
     Each rectangle is sampled at the centres of a ``samples_per_side`` x
     ``samples_per_side`` grid of cells over it; a sample counts when the
     nearest pixel is in the mask (samples outside the image do not count).
@@ -224,8 +235,15 @@ def mask_fraction(grasps, mask, samples_per_side: int = 8) -> np.ndarray:
     """
     g = as_grasps(grasps, "grasps")
     m = np.asarray(mask)
-    if m.ndim != 2:
+    if segment is None and m.ndim != 2:
         raise ValueError(f"mask: expected an (H, W) mask, got shape {m.shape}")
+    if segment is not None:
+        if m.ndim != 3:
+            raise ValueError(f"mask: with segment, expected an (S, H, W) stack of masks, got shape {m.shape}")
+        seg = np.asarray(segment).reshape(-1)
+        if seg.shape != (len(g),) or (seg.size and (seg.dtype.kind not in "iu" or seg.min() < 0
+                                                     or seg.max() >= m.shape[0])):
+            raise ValueError(f"segment: expected {len(g)} indices in [0, {m.shape[0]}), got {segment!r}")
     m = m.astype(bool, copy=False)
     k = check_int(samples_per_side, "samples_per_side", low=1)
     if len(g) == 0:
@@ -237,10 +255,13 @@ def mask_fraction(grasps, mask, samples_per_side: int = 8) -> np.ndarray:
     # pixel i covers [i - 0.5, i + 0.5)
     px = np.floor(g[:, 0, None] + a * c[:, None] + b * s[:, None] + 0.5).astype(np.int64)
     py = np.floor(g[:, 1, None] - a * s[:, None] + b * c[:, None] + 0.5).astype(np.int64)
-    h, w = m.shape
+    h, w = m.shape[-2:]
     inside = (px >= 0) & (px < w) & (py >= 0) & (py < h)
     hit = np.zeros(px.shape, bool)
-    hit[inside] = m[py[inside], px[inside]]
+    if segment is None:
+        hit[inside] = m[py[inside], px[inside]]
+    else:
+        hit[inside] = m[np.broadcast_to(seg[:, None], px.shape)[inside], py[inside], px[inside]]
     return hit.mean(axis=1)
 
 
@@ -248,16 +269,29 @@ def corners_inside(g: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     """(N,) bool: all four corners within [0, W-1] x [0, H-1] (pixel centres)."""
     if len(g) == 0:
         return np.zeros(0, bool)
-    c = to_corners(g)
+    # the corners of course_lib.grasp.to_corners, with its arithmetic in its order (so the same floats),
+    # without building the (N, 4, 2) array: every search round calls this
+    c, s = np.cos(g[:, 4]), np.sin(g[:, 4])
+    hwx, hwy = g[:, 2] / 2 * c, g[:, 2] / 2 * -s
+    hhx, hhy = g[:, 3] / 2 * s, g[:, 3] / 2 * c
     h, w = shape
-    return np.all((c[..., 0] >= 0) & (c[..., 0] <= w - 1) & (c[..., 1] >= 0) & (c[..., 1] <= h - 1), axis=1)
+    ok = np.ones(len(g), bool)
+    for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1)):  # p0..p3: c -/+ hw -/+ hh
+        x = (g[:, 0] + hwx if sx > 0 else g[:, 0] - hwx)
+        x = x + hhx if sy > 0 else x - hhx
+        y = (g[:, 1] + hwy if sx > 0 else g[:, 1] - hwy)
+        y = y + hhy if sy > 0 else y - hhy
+        ok &= (x >= 0) & (x <= w - 1) & (y >= 0) & (y <= h - 1)
+    return ok
 
 
-def valid_candidates(grasps, mask, image_shape, min_mask_fraction: float = 0.5) -> np.ndarray:
+def valid_candidates(grasps, mask, image_shape, min_mask_fraction: float = 0.5, segment=None) -> np.ndarray:
     """(N,) bool: the rectangles a search may score.
 
     A rectangle is valid when all four corners are inside the image and at
-    least ``min_mask_fraction`` of it lies on ``mask`` (:func:`mask_fraction`).
+    least ``min_mask_fraction`` of it lies on ``mask`` (:func:`mask_fraction`;
+    with ``segment``, mask is an (S, H, W) stack and each rectangle is
+    tested on its own segment's mask).
 
     >>> m = np.zeros((20, 20), bool); m[5:15, 5:15] = True
     >>> valid_candidates([[10, 10, 8, 4, 0.0], [1, 1, 8, 4, 0.0]], m, m.shape).tolist()
@@ -268,8 +302,46 @@ def valid_candidates(grasps, mask, image_shape, min_mask_fraction: float = 0.5) 
     ok = corners_inside(g, shape)
     if ok.any():
         frac = check_float(min_mask_fraction, "min_mask_fraction", low=0.0, high=1.0)
-        ok[ok] = mask_fraction(g[ok], mask) >= frac
+        sub = None if segment is None else np.asarray(segment).reshape(-1)
+        if sub is not None and sub.shape != (len(g),):
+            raise ValueError(f"segment: expected {len(g)} indices, got shape {sub.shape}")
+        ok[ok] = mask_fraction(g[ok], mask, segment=None if sub is None else sub[ok]) >= frac
     return ok
+
+
+def grid_cells(mask, bbox, shape, theta, sizes, step: float, pad: float) -> np.ndarray:
+    """The sliding window's cells around one segment, before the validity test: (N, 5) rectangles.
+
+    mask: (H, W) bool; bbox: its ``(x0, y0, x1, y1)`` (``search_regions``); theta: (A,) radians;
+    sizes: (S, 2) ``(w, h)`` pairs.  Centres on the image-wide grid ``(i * step, j * step)`` inside the
+    bounding box padded by ``pad`` (and inside the image); cells whose centre is farther from the mask
+    than their half-diagonal (+1 px) are left out, since no part of them can lie on it.  Ordered by
+    size, angle, then centre (row-major).  :func:`sliding_window_candidates` keeps the valid ones; the
+    closed loop draws its coarse seeds from them.
+    """
+    x0, y0, x1, y1 = bbox
+    xs = np.arange(math.ceil(max(x0 - pad, 0) / step), math.floor(min(x1 - 1 + pad, shape[1] - 1) / step) + 1) * step
+    ys = np.arange(math.ceil(max(y0 - pad, 0) / step), math.floor(min(y1 - 1 + pad, shape[0] - 1) / step) + 1) * step
+    if xs.size == 0 or ys.size == 0:
+        return np.zeros((0, 5))
+    cx, cy = np.meshgrid(xs, ys, indexing="xy")
+    cx, cy = cx.ravel(), cy.ravel()
+    # distance from each centre to the mask: a rectangle whose half-diagonal is shorter cannot touch it
+    dist = cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, 5)
+    d_c = dist[np.clip(np.rint(cy).astype(int), 0, shape[0] - 1), np.clip(np.rint(cx).astype(int), 0, shape[1] - 1)]
+    out = []
+    for w, h in sizes:
+        near = d_c <= 0.5 * math.hypot(w, h) + 1.0
+        n_c = int(near.sum())
+        if not n_c:
+            continue
+        g = np.empty((theta.size * n_c, 5))
+        g[:, 0] = np.tile(cx[near], theta.size)
+        g[:, 1] = np.tile(cy[near], theta.size)
+        g[:, 2], g[:, 3] = w, h
+        g[:, 4] = np.repeat(theta, n_c)
+        out.append(g)
+    return np.concatenate(out) if out else np.zeros((0, 5))
 
 
 def sliding_window_candidates(
@@ -331,32 +403,13 @@ def sliding_window_candidates(
         raise ValueError(f"pad_px: expected a number of pixels >= 0, got {pad_px!r}")
 
     out, owner = [], []
-    for index, mask, (x0, y0, x1, y1) in search_regions(segments, shape, graspable_only):
-        xs = np.arange(math.ceil(max(x0 - pad, 0) / step), math.floor(min(x1 - 1 + pad, shape[1] - 1) / step) + 1) * step
-        ys = np.arange(math.ceil(max(y0 - pad, 0) / step), math.floor(min(y1 - 1 + pad, shape[0] - 1) / step) + 1) * step
-        if xs.size == 0 or ys.size == 0:
-            continue
-        cx, cy = np.meshgrid(xs, ys, indexing="xy")
-        cx, cy = cx.ravel(), cy.ravel()
-        # distance from each centre to the mask: a rectangle whose half-diagonal is shorter cannot touch it
-        dist = cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, 5)
-        d_c = dist[np.clip(np.rint(cy).astype(int), 0, shape[0] - 1), np.clip(np.rint(cx).astype(int), 0, shape[1] - 1)]
-        for w, h in sizes:
-            near = d_c <= 0.5 * math.hypot(w, h) + 1.0
-            if not near.any():
-                continue
-            n_c = int(near.sum())
-            g = np.empty((theta.size * n_c, 5))
-            g[:, 0] = np.tile(cx[near], theta.size)
-            g[:, 1] = np.tile(cy[near], theta.size)
-            g[:, 2], g[:, 3] = w, h
-            g[:, 4] = np.repeat(theta, n_c)
-            keep = corners_inside(g, shape)
-            g = g[keep]
-            if len(g):
-                g = g[mask_fraction(g, mask) >= frac]
-            out.append(g)
-            owner.append(np.full(len(g), index, np.int64))
+    for index, mask, bbox in search_regions(segments, shape, graspable_only):
+        g = grid_cells(mask, bbox, shape, theta, sizes, step, pad)
+        g = g[corners_inside(g, shape)]
+        if len(g):
+            g = g[mask_fraction(g, mask) >= frac]
+        out.append(g)
+        owner.append(np.full(len(g), index, np.int64))
     cands = np.concatenate(out) if out else np.zeros((0, 5))
     seg = np.concatenate(owner) if owner else np.zeros(0, np.int64)
     if len(set(seg.tolist())) > 1:  # overlapping boxes propose some rectangles twice: keep the first
