@@ -5,9 +5,10 @@ events as the signal crosses contrast thresholds (the package docstring,
 ``course_lib.dvs``, walks through the model).  Frames in, ``EVENT_DTYPE`` events
 out.  The interpolation of low-rate video is in ``course_lib.dvs.upsample``.
 
-The file is over 400 lines because the model's stages (log response, low-pass,
-thresholds, crossings, leak, shot noise, refractory period) share one state; each
-stage is its own short method.
+The file is about 500 lines because the model's stages (log response, low-pass,
+thresholds, crossings, leak, shot noise, refractory period) share one state and
+the work buffers that keep the per-frame path fast; each stage is its own short
+method, and most of the lines are docstrings.
 """
 
 
