@@ -177,8 +177,10 @@ def test_load_test_missing_names_the_command(tmp_path, monkeypatch):
 def test_load_test_refuses_an_incomplete_build(data_dir):
     root = data_dir / "generated" / "test"
     _write_manifest(root, {**_manifest(root), "status": "incomplete"})
-    with pytest.raises(ValueError, match=r"this GraspLab build is incomplete"):
+    with pytest.raises(ValueError, match=r"this GraspLab build is incomplete") as err:
         datasets.load("test")
+    # the command it names finishes this build (build accepts it: the size 'test' with its own seed)
+    assert f"python -m course_lib data --size test --out {root.parent} --seed {TEST_SEED}" in str(err.value)
 
 
 @pytest.mark.parametrize("change", [{"seed": 0}, {"size": "tiny"}])
