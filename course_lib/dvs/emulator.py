@@ -395,8 +395,9 @@ class DVSEmulator:
         sign = np.where(on, 1.0, -1.0)
         d1[fire] = d_end - sign * n * c  # the memorised level moves by n thresholds
         # the k-th crossing, k = 1..n, where d0 + delta * s = sign * k * c, s in (0, 1] of the interval
-        d0 = d_end - delta[fire]
-        rate = np.maximum(np.abs(delta[fire]), 1e-200)
+        delta_f = delta[fire]
+        d0 = d_end - delta_f
+        rate = np.maximum(np.abs(delta_f), 1e-200)
         total = int(n.sum())
         pol = np.where(on, 1, -1).astype(np.int8)
         if total == fire.size:  # one crossing per pixel (k = 1): no repeat needed
