@@ -13,19 +13,37 @@ and samples the next rectangles near them:
 3. (GraspLab) **completion**: one last round scores the missing grid
    neighbours of the best cells, for the neighbourhood vote.
 
-Which parts are Wang's and which are GraspLab's: Wang et al. describe a
-two-stage loop that refines an object-shape estimate with the network's
-scores.  Writing it as a cross-entropy method (elites, a Gaussian mixture,
-resampling) is GraspLab's reading of it.  Two further steps are
-GraspLab's own additions, not in either paper:
+Which parts are Wang's and which are GraspLab's:
 
-* **grid snapping** (``snap_to_grid=True``, the default): every rectangle is
-  moved to its nearest cell of Lenz's sliding-window grid and no cell is
-  scored twice, so the loop scores a subset of the very rectangles the
-  exhaustive search scores (its result can be compared with it cell for
-  cell, and voted on);
-* the **completion round** (``n_complete``) and the neighbourhood vote it
-  feeds (``course_lib.lenz.vote``).
+* **Wang et al. (2016)**: the two-stage closed-loop candidate estimator
+  itself: a first stage that proposes rectangles from the segmented
+  object's shape (here :func:`geometry_seeds`), and a second stage in which
+  the network's scores decide where the next rectangles are proposed,
+  round after round, so that far fewer rectangles are scored than by
+  Lenz's sliding window.
+* **GraspLab's reading, where the paper is silent**: the proposal rule is
+  written as a cross-entropy method: elites (the best ``elite_frac`` so
+  far), greedy clustering, a diagonal Gaussian mixture over (x, y, theta,
+  log w, log h) with the angle on the circle of period pi, resampling; the
+  coarse random grid sample added to the shape seeds in round 0; the
+  round and sample counts.
+* **GraspLab's own additions**, in neither paper:
+
+  * **grid snapping** (``snap_to_grid=True``, the default): every rectangle
+    is moved to its nearest cell of Lenz's sliding-window grid and no cell
+    is scored twice, so the loop scores a subset of the very rectangles the
+    exhaustive search scores (its result can be compared with it cell for
+    cell, and voted on);
+  * the **completion round** (``n_complete``) and the neighbourhood vote it
+    feeds (``course_lib.lenz.vote``).
+
+Speed: a round costs a few vectorised numpy calls however many mixture
+components and segments there are (every component is drawn at once, each
+rectangle tested on its own segment's mask in one call, and a cell that
+was scored or found invalid is never tested again); ``_sample_mixture_plain``
+keeps the per-component loop beside it for reading, and a test holds the
+two together.  The network's rounds are scored by the caller's
+``score_fn``, the same function the exhaustive search uses.
 
 (Over 500 lines: the loop's steps and the small pieces they use -- angles
 on a circle, shape seeds, clustering, the mixture, the grid cells -- are

@@ -32,13 +32,18 @@ sparse autoencoder and fine-tuned on labelled grasps, and by taking the best.
    * ``'cascade'`` (default, Lenz): the small net scores every candidate,
      the large net re-scores the best 100;
    * ``'exhaustive'``: the large net scores every candidate;
-   * ``'closed_loop'`` (Wang; ``course_lib.lenz.closed_loop``): the small
-     net drives a cross-entropy loop (seeds from the object's shape, then
-     five rounds of sampling from Gaussians fitted to the best), snapped to
-     the same grid, and then one round that scores the missing grid
-     neighbours of the 40 best cells (grid snapping and that completion
-     round are GraspLab's additions), about 1,000 rectangles an image
-     instead of 13,000; the large net re-scores its best 100.
+   * ``'closed_loop'`` (Wang's two-stage closed-loop estimator;
+     ``course_lib.lenz.closed_loop``): the small net drives a loop that
+     starts from seeds suggested by the object's shape (Wang's first
+     stage) and proposes the next rectangles where the scores are high
+     (Wang's second stage; written here as a cross-entropy method, five
+     rounds of sampling from Gaussians fitted to the best: GraspLab's
+     reading), snapped to the same grid, and then one round that scores
+     the missing grid neighbours of the 40 best cells (grid snapping and
+     that completion round are GraspLab's additions), about a tenth of the
+     exhaustive window's rectangles; the large net re-scores its best 100.
+     Every search scores through the same :meth:`LenzDetector.score`, so
+     the counts and the seconds compare like with like.
 
 6. **Vote** (``search['vote']``, default on; GraspLab's addition, in
    neither paper): the re-scored finalists are
