@@ -14,14 +14,16 @@ peer's alternately (so that the load of a shared machine falls on both alike;
 both are single-threaded, and CPU time leaves out the waits for a core):
 
 * **1 kHz**: ``synthetic.render_sequence`` frames at 1 kHz (a camera sliding
-  over a tabletop at 150 mm/s), 1 s (0.1 s with ``--quick``);
+  over a tabletop at 150 mm/s), 1 s (0.2 s with ``--quick``);
 * **30 Hz**: the same scene rendered at 30 Hz (video rate, no upsampling),
-  2 s (1 s quick): edges jump pixels between frames, so pixels fire
-  several events per interval;
+  2 s (61 frames, also with ``--quick``): edges jump pixels between frames,
+  so pixels fire several events per interval;
 * each with v2e's **'clean'** and **'noisy'** parameter presets
   (``DVSEmulator.from_preset``; the peer gets the same numbers).
 
-The issue asks for >= 3x the peer in every mode.  Rendering is not timed.
+The issue asks for >= 3x the peer in every mode.  Rendering is not timed.  Short
+runs weigh the emulators' start-up (drawing the threshold patterns) more, so
+the ratios of a few dozen frames are lower than those of a second.
 Also: per-pixel event counts of the two with equal fixed thresholds
 (Pearson r), the issue's throughput targets, and timestamp errors on
 per-pixel log-linear ramps with closed-form crossings ``t_k = k C / |r|``.
@@ -114,10 +116,10 @@ def run(quick: bool) -> list[Row]:
     from course_lib.datasets import synthetic as sy
 
     repeat = 1 if quick else 3
-    duration = 0.1 if quick else 1.0
+    duration = 0.2 if quick else 1.0
     seq = sy.render_sequence(0, duration_s=duration, speed_mm_s=150.0)  # 1 kHz, 260 x 346 float32 DN
     frames, t = seq["frames"], seq["t_us"]
-    seq30 = sy.render_sequence(0, duration_s=1.0 if quick else 2.0, rate_hz=30.0, speed_mm_s=150.0)
+    seq30 = sy.render_sequence(0, duration_s=2.0, rate_hz=30.0, speed_mm_s=150.0)  # 61 frames, cheap to render
     rows = (_speed_rows(frames, t, "1 kHz", max(repeat, 2))
             + _speed_rows(seq30["frames"], seq30["t_us"], "30 Hz", 3 if quick else 5))  # short runs: more repeats
 
@@ -137,7 +139,7 @@ def run(quick: bool) -> list[Row]:
     rows.append(Row("dvs 1 s of 1 kHz DAVIS346, all noise", s_noisy / duration, "s", "target 5 s", 5.0,
                     higher_is_better=False, target=1.0,
                     note=("davis346 preset: mismatch, 300 Hz low-pass, leak, shot noise, 1 ms refractory; "
-                          f"{n_noisy} events" + ("; quick: 0.1 s measured, x10" if quick else ""))))
+                          f"{n_noisy} events" + ("; quick: 0.2 s measured, x5" if quick else ""))))
 
     c = 0.2
     for label, (ramp, t_ramp, rate) in (("1 kHz", _ramp_scene()), ("30 Hz", _ramp_scene(n_frames=4, dt_us=33_333,

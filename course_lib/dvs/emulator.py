@@ -303,7 +303,9 @@ class DVSEmulator:
             rate = self.leak_rate_hz * np.maximum(0.0, 1.0 + self.leak_jitter_frac * rng.standard_normal(n))
             self._leak_per_us = rate * self._pos_c * 1e-6  # downward drift of the memorised level
             self._d = rng.random(n) * self._pos_c  # a random start along each pixel's leak cycle
-        self._last_event_t = np.full(n, np.iinfo(np.int64).min // 2, dtype=np.int64)
+        self._last_event_t = None  # the refractory period's memory, only where there is one
+        if self.refractory_us > 0:
+            self._last_event_t = np.full(n, np.iinfo(np.int64).min // 2, dtype=np.int64)
         self._neg_c_negated = -self._neg_c
         self._npix = n
         self._delta, self._y_spare = np.empty(n), np.empty(n)  # work buffers of _interval
