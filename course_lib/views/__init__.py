@@ -10,6 +10,6 @@ The widgets of :mod:`course_lib.widgets` are shells over these: each
 callback is one call into a view, and each explorer's arguments are checked
 by its view.  Drawing that several notebooks share is in :mod:`course_lib.viz`;
 algorithms live in their capability's module (``segmentation``, ``events``,
-``event_timing``, ``lenz``).  Import the submodules themselves
+``dvs.timing``, ``lenz``).  Import the submodules themselves
 (``from course_lib.views import ransac``); this package imports none of them.
 """
