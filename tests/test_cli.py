@@ -48,7 +48,11 @@ def test_evaluate_says_which_split_it_scored_and_why(capsys):
     assert main(["evaluate", "--data", "tiny", "--split", "all"]) == 0
     out = capsys.readouterr().out
     assert "32 images, all split of 32" in out
-    assert re.search(r"accuracy \(jaccard\): [0-9.]+  \(\d+/32\)", out)  # the accuracy counts all 32 images
+    from course_lib.datasets import load
+
+    n_pos = sum(len(s["grasps"]) > 0 for s in load("tiny"))  # only scenes with a positive count, as in Cornell
+    assert f"{32 - n_pos} of the 32 images have no positive grasp and are left out" in out
+    assert re.search(rf"accuracy \(jaccard\): [0-9.]+  \(\d+/{n_pos}\)", out)
 
 
 def test_evaluate_unknown_model_names_the_argument(capsys):

@@ -33,11 +33,14 @@ def roots(tmp_path_factory):
     meta.json); root 'pcd': rgb + point cloud + cpos + cneg, 12 x 16, as in the real Cornell set."""
     scene = tmp_path_factory.mktemp("scene")
     s = cornell.load_sample(TINY, 3)
-    rows, cols = slice(90, 150), slice(130, 210)
+    ys, xs = np.nonzero(s["objects"][0]["mask"])  # the 60 x 80 window centred on the first object
+    y0 = int(np.clip(ys.mean() - 30, 0, s["rgb"].shape[0] - 60))
+    x0 = int(np.clip(xs.mean() - 40, 0, s["rgb"].shape[1] - 80))
+    rows, cols = slice(y0, y0 + 60), slice(x0, x0 + 80)
     s["rgb"], s["depth"] = s["rgb"][rows, cols].copy(), s["depth"][rows, cols].copy()
     s["objects"] = [{**o, "mask": o["mask"][rows, cols].copy()} for o in s["objects"]]
-    s["grasps"] = s["grasps"] - [130, 90, 0, 0, 0]
-    s["neg_grasps"] = s["neg_grasps"] - [130, 90, 0, 0, 0]
+    s["grasps"] = s["grasps"] - [x0, y0, 0, 0, 0]
+    s["neg_grasps"] = s["neg_grasps"] - [x0, y0, 0, 0, 0]
     assert any(o["mask"].any() for o in s["objects"])
     cornell.save_sample(scene, 3, s)
     pcd = tmp_path_factory.mktemp("pcd")

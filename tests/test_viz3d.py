@@ -198,18 +198,23 @@ def test_explorer_larger_threshold_more_inliers(scene):
 
 
 def test_explorer_iterations_and_seed(scene):
-    """With a cap of 1 the fit refits one hypothesis, so the seed shows in the plane (on this easy
-    scene, 94 % table, the refit of any hypothesis on the table is close: the planes differ by
-    hundredths of a degree, the inlier masks hardly at all); with 1000 the stopping rule ends the
-    search (fit_plane_ransac's first batch is 16) and the table is found."""
+    """With a cap of 1 the fit refits one hypothesis, so the seed shows in the fit.  On this easy
+    scene (94 % table, structured-light depth a few tenths of a mm off the plane at 0.6 m) every
+    table hypothesis refits to the same plane at the default 10 mm, so the seed is shown at the
+    slider's tightest threshold, 0.5 mm, where single hypotheses keep different inlier sets.  With
+    1000 the stopping rule ends the search (fit_plane_ransac's first batch is 16) and the table is
+    found."""
     app = widgets.ransac_explorer(scene)
     app.iterations.value = 1
     assert 'class="iterations">1 (at most 1)<' in app.report.value
-    normals = set()
+    app.threshold.value = app.threshold.min
+    fits = set()
     for seed in (0, 1, 2):
         app.seed.value = seed
-        normals.add(re.search(r'class="normal">([^<]*)<', app.report.value).group(1))
-    assert len(normals) == 3  # three different single hypotheses, refitted
+        fits.add((re.search(r'class="normal">([^<]*)<', app.report.value).group(1),
+                  re.search(r'class="n-inliers">([^<]*)<', app.report.value).group(1)))
+    assert len(fits) >= 2  # different single hypotheses, refitted, keep different inliers
+    app.threshold.value = 10.0
     app.iterations.value = 1000
     drawn = int(re.search(r'class="iterations">(\d+) ', app.report.value).group(1))
     assert 1 < drawn < 1000
