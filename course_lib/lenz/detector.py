@@ -134,7 +134,9 @@ DEFAULT_SEARCH = {
     "pad_px": 20.0,
     "min_mask_fraction": 0.5,
     "segments": "fallback",  # 'graspable' | 'all' | 'fallback'
-    "max_segment_fraction": 0.25,  # 'fallback': a segment covering more of the image is the table, not an object
+    "max_segment_fraction": 0.45,  # 'fallback': a segment covering more of the image is the table, not an object
+    "reference_px_per_m": None,  # the training scale (lenz.scale; ours): predict resamples scenes far from it
+    "rescale_band": 1.5,  # ... those outside a factor of 1.5 of it
     "n_rerank": 100,  # the cascade and the closed loop: large-net re-scores
     "vote": True,  # rank the re-scored finalists by their neighbourhood vote (False: Lenz's arg-max)
     "vote_small": True,  # ... averaged with the small net's vote over all it scored (cascade, small-driven loop)
@@ -324,8 +326,27 @@ class LenzDetector:
 
         The arguments are those of :meth:`explain`.  The detector keeps no
         state between calls; use :meth:`explain` for the search trace.
+
+        Metric scale (GraspLab's own, ``course_lib.lenz.scale``): when the
+        detector records the scale it was trained at
+        (``search['reference_px_per_m']``), a scene whose pixels per metre
+        lie outside a factor ``search['rescale_band']`` of it is resampled to
+        that scale first (segments given are then not used: segmentation
+        runs on the resampled scene), and the rectangles are mapped back to
+        the scene's own pixels.  :meth:`explain` always works in the pixels
+        it is given.
         """
-        return self.explain(sample, search, segments=segments, top_k=top_k, seed=seed).predictions
+        from course_lib.lenz import scale as _scale
+
+        if self.search["reference_px_per_m"] is None:
+            return self.explain(sample, search, segments=segments, top_k=top_k, seed=seed).predictions
+        check_sample(sample)
+        f = _scale.rescale_factor(sample, self.search["reference_px_per_m"], self.search["rescale_band"])
+        if f == 1.0:
+            return self.explain(sample, search, segments=segments, top_k=top_k, seed=seed).predictions
+        scaled = _scale.to_scale(sample, f)
+        pred = self.explain(scaled, search, top_k=top_k, seed=seed).predictions
+        return _scale.grasps_to_original(pred, np.asarray(sample["depth"]).shape, scaled["depth"].shape)
 
     def explain(self, sample: dict, search: str = "cascade", *, segments: list | None = None,
                 top_k: int | None = None, seed=0) -> "Explanation":
@@ -538,6 +559,11 @@ def _check_search(search: dict | None) -> dict:
         elif k == "step_px":
             if v is not None and check_float(v, name) <= 0:
                 raise ValueError(f"{name}: expected a positive number of pixels or None, got {v!r}")
+        elif k == "reference_px_per_m":
+            if v is not None and check_float(v, name) <= 0:
+                raise ValueError(f"{name}: expected a positive scale (pixels per metre) or None, got {v!r}")
+        elif k == "rescale_band":
+            check_float(v, name, low=1.0)
         else:  # fractions
             check_float(v, name, low=0.0, high=1.0)
     if out["closed_loop_elite_frac"] == 0:

@@ -47,6 +47,7 @@ from course_lib.grasp import as_grasps
 from course_lib.lenz.detector import LenzDetector
 from course_lib.lenz.patches import extract_patches, modality_names, sample_channels
 from course_lib.lenz.rectangles import training_rectangles, unlabelled_rectangles
+from course_lib.lenz.scale import px_per_m, rescale_factor, to_scale
 from course_lib.lenz.search import DEFAULT_HEIGHTS_PX, DEFAULT_WIDTHS_PX, grasp_size_grid
 from course_lib.lenz.ssae import PENALTIES, SIZES, SparseAutoencoder, pretrain_stack
 from course_lib.lenz.scorer import GraspScorer, fine_tune
@@ -510,6 +511,13 @@ def train_lenz(
     train_samples = list(train_samples) if not hasattr(train_samples, "__getitem__") else train_samples
     if len(train_samples) == 0:
         raise ValueError("train_samples: no samples to train on")
+    # metric scale (ours, course_lib.lenz.scale): learn at the training scenes' median pixels per metre, and
+    # resample the scenes far from it, as predict does
+    search = dict(search or {})
+    if "reference_px_per_m" not in search:
+        search["reference_px_per_m"] = float(np.median([px_per_m(s) for s in train_samples]))
+    band = search.get("rescale_band", 1.5)
+    train_samples = [to_scale(s, rescale_factor(s, search["reference_px_per_m"], band)) for s in train_samples]
     search = fit_size_grid(train_samples, search)
     widths, heights = search["widths_px"], search["heights_px"]
     seconds = {}
