@@ -45,12 +45,14 @@ from __future__ import annotations
 
 import math
 import numbers
+import operator
 
 import numpy as np
 
 from course_lib.eventtypes import EVENT_DTYPE
 
 __all__ = [
+    "check_position",
     "MAX_DEPTH_M",
     "MAX_SENSOR_SIDE",
     "MAX_PIXELS",
@@ -588,3 +590,21 @@ def check_sample(sample, name: str = "sample", keys=("rgb", "depth", "K")) -> di
     if "t_window_us" in sample:
         _check_window(sample["t_window_us"], f"{name}['t_window_us']")
     return sample
+
+
+def check_position(i, length: int, owner: str, item: str) -> int:
+    """A dataset's ``__getitem__`` position: an integer in [-length, length) (negative counts from the end).
+
+    owner: the class name for the TypeError; item: what is indexed ('scene',
+    'sample') for the IndexError.  Returns the position as given (not wrapped).
+
+    >>> check_position(-1, 3, "Dataset", "scene")
+    -1
+    """
+    try:
+        pos = operator.index(i)
+    except TypeError:
+        raise TypeError(f"{owner} indices must be integers, not {type(i).__name__}") from None
+    if not -length <= pos < length:
+        raise IndexError(f"{item} position {pos} out of range for {length} {item}s")
+    return pos

@@ -630,12 +630,7 @@ class CornellDataset:
         return [table[i] for i in self.indices]
 
     def __getitem__(self, i) -> dict:
-        try:
-            pos = operator.index(i)
-        except TypeError:
-            raise TypeError(f"CornellDataset indices must be integers, not {type(i).__name__}") from None
-        if not -len(self) <= pos < len(self):
-            raise IndexError(f"sample position {pos} out of range for {len(self)} samples")
+        pos = checks.check_position(i, len(self), "CornellDataset", "sample")
         index = self.indices[pos]
         return _load_files(index, self._files[index], self._build_root)
 

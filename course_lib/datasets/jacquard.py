@@ -270,14 +270,7 @@ class JacquardDataset:
         return len(self.prefixes)
 
     def __getitem__(self, i) -> dict:
-        import operator
-
-        try:
-            pos = operator.index(i)
-        except TypeError:
-            raise TypeError(f"JacquardDataset indices must be integers, not {type(i).__name__}") from None
-        if not -len(self) <= pos < len(self):
-            raise IndexError(f"scene position {pos} out of range for {len(self)} scenes")
+        pos = checks.check_position(i, len(self), "JacquardDataset", "scene")
         return load_sample(self.prefixes[pos], depth=self.depth)
 
     def __iter__(self):
