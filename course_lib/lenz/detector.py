@@ -9,7 +9,7 @@ sparse autoencoder and fine-tuned on labelled grasps, and by taking the best.
    plane, Wang et al. 2016); the search covers the segments it calls
    graspable (Wang's rule, ``search['segments'] = 'graspable'``).  The
    default, ``'fallback'``, is GraspLab's: segments that cover more than
-   ``search['max_segment_fraction']`` (a quarter) of the image are taken
+   ``search['max_segment_fraction']`` (45 %) of the image are taken
    for the table or the background and never searched (on oblique, far
    views segmentation can return table-sized segments, and a grasp found
    there lies off every object); of the rest, the graspable ones are
