@@ -329,8 +329,9 @@ class FPN(nn.Module):
     extra_levels: 0, 1 or 2 more levels above the top one, each at twice the
         stride: RetinaNet's P6 = conv3x3/2 of the top input (C5, as in Lin et
         al. 2017b) and P7 = conv3x3/2 of relu(P6).
-    seed: the initial weights (He-uniform with a = 1 for every conv, the
-        FPN papers' choice, biases 0; drawn as in :func:`init_weights`).
+    seed: the initial weights: every conv He-uniform with a = 1 (bound
+        sqrt(3 / fan_in): these convs have no relu after them), biases 0
+        (ours); drawn from a generator as in :func:`init_weights`.
 
     ``forward(features)``: the dict a backbone gives (names not in
     ``in_channels`` are ignored) -> ``{'p3', 'p4', 'p5'}`` (for c3-c5), plus

@@ -7,6 +7,7 @@ import torch
 import torch.nn.functional as F
 
 from course_lib.backbones import FPN, RESNET_CONFIGS, STRIDES, VGG16, BasicBlock, Bottleneck, ResNet, resnet
+from course_lib.detection.anchors import feature_size
 
 
 def n_params(module):
@@ -80,6 +81,9 @@ def test_vgg16():
         "c2": (256, 16, 24), "c3": (512, 8, 12), "c4": (512, 4, 6), "c5": (512, 2, 3)}
     assert torch.equal(feats["c5"], F.max_pool2d(feats["c4"], 2, ceil_mode=True))
     assert net.strides == STRIDES
+    fpn = FPN({k: net.out_channels[k] for k in ("c3", "c4", "c5")}, out_channels=16)
+    with torch.no_grad():
+        assert fpn(feats)["p3"].shape == (1, 16, 8, 12)
 
 
 @pytest.mark.parametrize("make", [lambda c: resnet("course", c), lambda c: ResNet("bottleneck", (1, 1, 1, 1),
@@ -93,6 +97,7 @@ def test_odd_sizes_give_ceil(make, hw):
         feats = net(torch.zeros(1, 1, *hw))
     for k, v in feats.items():
         assert v.shape[-2:] == tuple(math.ceil(n / STRIDES[k]) for n in hw), k
+        assert tuple(v.shape[-2:]) == feature_size(hw, STRIDES[k]), k  # what the anchors are laid out on
 
 
 def test_blocks_keep_or_halve_the_size():

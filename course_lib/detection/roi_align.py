@@ -89,36 +89,44 @@ def rotated_roi_align(features: torch.Tensor, rois, output_size=(7, 7), spatial_
             [32.5000, 34.5000]])
     """
     features, rois, (oh, ow), scale, s = _check_args(features, rois, output_size, spatial_scale, sampling_ratio)
-    K, (B, C, Hf, Wf) = rois.shape[0], features.shape
-    out = features.new_zeros((K, C, oh, ow))
+    K, (_, C, Hf, Wf) = rois.shape[0], features.shape
     if K == 0:
-        return out
-    px, py = _sample_points(rois[:, 1:], oh, ow, s)  # (K, oh*s, ow*s) image pixels
+        return features.new_zeros((0, C, oh, ow))
+    px, py = _sample_points(rois[:, 1:], oh, ow, s)  # (s*s, K, oh, ow) image pixels
     # image point -> feature coordinate q = p * scale - 0.5 -> grid_sample's [-1, 1] with align_corners=False,
     # where g = (2 q + 1) / size - 1 (g = -1 is the left edge of cell 0, +1 the right edge of the last cell)
     gx = (2 * (px * scale - 0.5) + 1) / Wf - 1
     gy = (2 * (py * scale - 0.5) + 1) / Hf - 1
-    grid = torch.stack([gx, gy], dim=-1)  # (K, oh*s, ow*s, 2), (x, y) order as grid_sample wants
+    grid = torch.stack([gx, gy], dim=-1)  # (s*s, K, oh, ow, 2), (x, y) order as grid_sample wants
     batch_index = rois[:, 0].round().long()
-    for b in torch.unique(batch_index).tolist():
+    pieces, order = [], []
+    for b in torch.unique(batch_index).tolist():  # one grid_sample per image: its samples as an (s*s, n*oh*ow) "image"
         sel = torch.nonzero(batch_index == b).squeeze(1)
-        g = grid[sel].reshape(1, sel.numel() * oh * s, ow * s, 2)  # the image's rois stacked along rows
-        v = F.grid_sample(features[b:b + 1], g, mode="bilinear", padding_mode="zeros", align_corners=False)
-        # (1, C, n*oh*s, ow*s) -> (C, n, oh, s, ow, s): mean over each bin's s x s samples
-        v = v.reshape(C, sel.numel(), oh, s, ow, s).mean(dim=(3, 5)).permute(1, 0, 2, 3)
-        out = out.index_copy(0, sel, v)
-    return out
+        n = sel.numel()
+        v = F.grid_sample(features[b:b + 1], grid[:, sel].reshape(1, s * s, n * oh * ow, 2), mode="bilinear",
+                          padding_mode="zeros", align_corners=False)  # (1, C, s*s, n*oh*ow)
+        pieces.append(v.mean(dim=2).reshape(C, n, oh, ow))  # each bin: the mean of its s*s samples
+        order.append(sel)
+    out = torch.cat(pieces, dim=1).permute(1, 0, 2, 3)  # (K, C, oh, ow), rois grouped by image
+    return out[torch.argsort(torch.cat(order))]  # back to the order of rois
 
 
 def _sample_points(boxes: torch.Tensor, oh: int, ow: int, s: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """Image coordinates (K, oh*s, ow*s) of every sample: row i*s+si along the jaw, column j*s+sj along the opening."""
-    x, y, w, h, t = (boxes[:, k, None, None] for k in range(5))
-    cols = (torch.arange(ow * s, dtype=boxes.dtype, device=boxes.device) + 0.5) / (ow * s) - 0.5  # in (-1/2, 1/2)
-    rows = (torch.arange(oh * s, dtype=boxes.dtype, device=boxes.device) + 0.5) / (oh * s) - 0.5
-    a = w * cols[None, None, :]  # offset along the opening u = (cos t, -sin t)
-    b = h * rows[None, :, None]  # offset along the jaw v = (sin t, cos t)
+    """Image coordinates (x, y), each (s*s, K, oh, ow), of sample (si, sj) of bin (i, j) of box k (index si*s+sj).
+
+    The sample's offsets from the centre: ``a = w * ((j*s + sj + 0.5) / (ow*s) - 0.5)`` along the opening u and
+    ``b = h * ((i*s + si + 0.5) / (oh*s) - 0.5)`` along the jaw v.  (The samples lead so that each bin's mean is
+    a reduction over a leading dimension, the fast one on a CPU.)
+    """
+    def fractions(n):  # (s, n): entry [sub, bin] = (bin*s + sub + 0.5) / (n*s) - 0.5, in (-1/2, 1/2)
+        return ((torch.arange(n * s, dtype=boxes.dtype, device=boxes.device) + 0.5) / (n * s) - 0.5).reshape(n, s).t()
+
+    x, y, w, h, t = (boxes[:, k][None, None, :, None, None] for k in range(5))  # dims (si, sj, k, i, j)
+    a = w * fractions(ow)[None, :, None, None, :]  # offset along the opening u = (cos t, -sin t): (1, s, K, 1, ow)
+    b = h * fractions(oh)[:, None, None, :, None]  # offset along the jaw v = (sin t, cos t): (s, 1, K, oh, 1)
     cos, sin = torch.cos(t), torch.sin(t)
-    return x + a * cos + b * sin, y - a * sin + b * cos
+    px, py = x + a * cos + b * sin, y - a * sin + b * cos  # (s, s, K, oh, ow)
+    return px.reshape(s * s, -1, oh, ow), py.reshape(s * s, -1, oh, ow)
 
 
 def rotated_roi_align_reference(features: torch.Tensor, rois, output_size=(7, 7), spatial_scale: float = 1 / 8,
