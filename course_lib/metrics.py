@@ -43,6 +43,7 @@ from course_lib.grasp import as_grasps, to_corners
 __all__ = [
     "intersection_area",
     "iou",
+    "paired_iou",
     "polygon_iou",
     "angle_diff",
     "grasp_correct",
@@ -238,6 +239,37 @@ def iou(a, b) -> np.ndarray:
     a, b = _rectangles(a, "a"), _rectangles(b, "b")
     inter = _intersection_matrix(a, b)
     union = _areas(a)[:, None] + _areas(b)[None, :] - inter
+    out = np.zeros_like(inter)
+    np.divide(inter, union, out=out, where=union > 0)
+    return np.clip(out, 0.0, 1.0)
+
+
+def paired_iou(a, b) -> np.ndarray:
+    """Exact IoU of rotated grasp rectangles taken in pairs: a[k] with b[k].
+
+    a, b: (P, 5) ``[x, y, w, h, theta]`` in pixels and radians, the same length
+    (extra columns are ignored).  Returns (P,) float64 in [0, 1], equal to the
+    diagonal of ``iou(a, b)`` without computing the rest of the matrix (what
+    target assignment needs once it has picked candidate pairs).
+
+    >>> paired_iou([[0, 0, 10, 4, 0], [0, 0, 10, 4, 0]], [[5, 0, 10, 4, 0], [0, 0, 4, 10, np.pi / 2]])
+    array([0.33333333, 1.        ])
+    """
+    a, b = _rectangles(a, "a"), _rectangles(b, "b")
+    if len(a) != len(b):
+        raise ValueError(f"a and b: paired_iou needs rows in pairs, got {len(a)} and {len(b)} rows")
+    area_a, area_b = _areas(a), _areas(b)
+    inter = np.zeros(len(a))
+    ok = (area_a > 0) & (area_b > 0)
+    # only pairs whose circumscribed circles meet can overlap
+    reach = (np.hypot(a[:, 2], a[:, 3]) + np.hypot(b[:, 2], b[:, 3])) / 2
+    ok &= (a[:, 0] - b[:, 0]) ** 2 + (a[:, 1] - b[:, 1]) ** 2 <= reach ** 2
+    idx = np.flatnonzero(ok)
+    a7, b7 = _with_cos_sin(a[idx]), _with_cos_sin(b[idx])
+    for k0 in range(0, len(idx), _CHUNK_PAIRS):
+        inter[idx[k0:k0 + _CHUNK_PAIRS]] = _pair_intersection(a7[k0:k0 + _CHUNK_PAIRS], b7[k0:k0 + _CHUNK_PAIRS])
+    inter = np.clip(inter, 0.0, np.minimum(area_a, area_b))
+    union = area_a + area_b - inter
     out = np.zeros_like(inter)
     np.divide(inter, union, out=out, where=union > 0)
     return np.clip(out, 0.0, 1.0)

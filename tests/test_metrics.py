@@ -19,6 +19,7 @@ from course_lib.metrics import (
     grasp_correct,
     intersection_area,
     iou,
+    paired_iou,
     polygon_iou,
 )
 from course_lib.metrics import _clip, _shoelace  # the plain reference's pieces, for the winding test
@@ -725,3 +726,18 @@ def test_polygon_iou_unit_boxes():
     assert polygon_iou([0, 0, 1, 1, 0], [0, 0, 1, 1, 0]) == pytest.approx(1.0, abs=1e-12)
     assert polygon_iou([0, 0, 2, 2, 0], [0, 0, 2, 0.5, 0]) == pytest.approx(0.25, abs=1e-12)
     assert polygon_iou([0, 0, 2, 0.5, 0], [1, 0, 2, 0.5, 0]) == pytest.approx(1 / 3, abs=1e-12)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(1, 30))
+def test_paired_iou_is_the_diagonal_of_iou(seed, n):
+    """paired_iou(a, b)[k] == iou(a, b)[k, k] for random rectangles, touching or apart."""
+    rng = np.random.default_rng(seed)
+    a = np.c_[rng.uniform(0, 40, (n, 2)), rng.uniform(0, 20, (n, 2)), rng.uniform(-np.pi, np.pi, n)]
+    b = np.c_[a[:, :2] + rng.normal(0, 6, (n, 2)), rng.uniform(0, 20, (n, 2)), rng.uniform(-np.pi, np.pi, n)]
+    np.testing.assert_allclose(paired_iou(a, b), np.diag(iou(a, b)), atol=1e-12)
+
+
+def test_paired_iou_refuses_unpaired_rows():
+    with pytest.raises(ValueError, match="pairs"):
+        paired_iou(np.zeros((2, 5)), np.zeros((3, 5)))
