@@ -34,7 +34,7 @@ a ``torch.random.fork_rng`` block), so building a network never moves
 torch's global random state and the same seed gives the same network.  Two
 streams of one detector (rgbd) should be built with different seeds.
 
-Batch normalisation follows every conv of the ResNets, as in the paper; in
+Batch normalisation follows every conv of the ResNets, as in He et al.; in
 ``eval()`` mode it uses its running statistics.
 
 >>> import torch
@@ -239,8 +239,8 @@ def resnet(config: str = "course", in_channels: int = 3, *, seed: int = 0) -> Re
     ``'course'``: basic blocks, 2, 2, 2, 2, widths 16, 32, 64, 128 (a narrow
     ResNet-18, ours: about 0.7 M parameters, it trains on a CPU).
     ``'paper'``: ResNet-50, bottleneck blocks 3, 4, 6, 3, widths 64 ... 512
-    (outputs 256 ... 2048 channels), about 23.5 M parameters; Jiang et al.
-    2021 use it pretrained, here it starts from ``seed``.
+    (outputs 256 ... 2048 channels), about 23.5 M parameters: the backbone
+    Jiang et al. 2021 name; here without pretrained weights, from ``seed``.
 
     >>> net = resnet("paper")
     >>> net.out_channels

@@ -28,14 +28,18 @@ Conventions (binding, SPEC of issue 11):
   ``align_corners=False``.
 * Bilinear interpolation between the four cells around q, with the feature
   map zero outside (a neighbour off the map contributes 0): a sample half a
-  cell beyond the edge gets half the edge value, one a cell beyond gets 0.
-  (Ours: torchvision's ``roi_align`` clamps to the edge instead.)
+  cell beyond the edge gets half the edge value, one a cell beyond gets 0
+  (ours, what ``grid_sample``'s zero padding does; torchvision's
+  ``roi_align`` instead clamps samples within a cell of the edge onto it).
 
 A grasp and its pi-turn are the same grasp (theta + pi flips u and v), and
 they sample the same patch turned by 180 degrees:
 ``out(theta + pi) == out(theta).flip(-1, -2)``.  The second stage sees either
 orientation; since the rectangles are normalised to [-pi/2, pi/2) before they
-get here, each grasp has one patch.
+get here, each grasp has one patch.  Likewise ``[x, y, h, w, theta + pi/2]``
+is the same rectangle as ``[x, y, w, h, theta]`` with opening and jaw
+swapped; with the output size swapped too, its patch is the other's turned
+by 90 degrees: ``torch.rot90(out, -1, dims=(-2, -1))``.
 
 Two implementations, held together by the tests:
 
