@@ -209,3 +209,16 @@ def test_bad_options_raise(kwargs, match):
     args.update(kwargs)
     with pytest.raises(ValueError, match=match):
         rotated_roi_align(**args)
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_cuda_matches_cpu():
+    """Training accepts --device cuda: the same rois on the GPU give the CPU's patches and gradients."""
+    features, rois = random_case(7)
+    f_cpu, f_gpu = features.clone().requires_grad_(True), features.cuda().requires_grad_(True)
+    a, b = rotated_roi_align(f_cpu, rois, (3, 3)), rotated_roi_align(f_gpu, rois.cuda(), (3, 3))
+    assert b.device.type == "cuda"
+    assert torch.allclose(a, b.cpu(), atol=1e-10)
+    a.sum().backward()
+    b.sum().backward()
+    assert torch.allclose(f_cpu.grad, f_gpu.grad.cpu(), atol=1e-10)

@@ -184,7 +184,7 @@ def _bilinear(image: torch.Tensor, qx: torch.Tensor, qy: torch.Tensor) -> torch.
     _, H, W = image.shape
     x0, y0 = math.floor(qx.item()), math.floor(qy.item())
     fx, fy = qx - x0, qy - y0
-    value = torch.zeros(image.shape[0], dtype=image.dtype)
+    value = image.new_zeros(image.shape[0])
     for r, wy in ((y0, 1 - fy), (y0 + 1, fy)):
         for c, wx in ((x0, 1 - fx), (x0 + 1, fx)):
             if 0 <= r < H and 0 <= c < W:
