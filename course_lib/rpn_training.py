@@ -1,0 +1,393 @@
+"""Training the two-stage grasp detector (:mod:`course_lib.rpn`): targets, the loss of eq. (1), batches, the loop.
+
+Jiang et al. 2021 train both stages with Faster R-CNN's multi-task loss,
+eq. (1)::
+
+    L = 1/N_cls sum_i L_cls(p_i, p_i*) + lambda 1/N_reg sum_i p_i* L_reg(t_i, t_i*)
+
+(binary cross-entropy on the grasp score, smooth-L1 on the five offsets of
+eq. (4)-(5), only for positives; ``course_lib.detection.losses.detection_loss``
+holds the normalisation), once for the RPN and once for the second stage,
+summed with equal weights (lambda = 1).  The targets, per image:
+
+* **RPN** (:func:`rpn_targets`): ``assign_targets`` on the oriented anchors
+  (positive: rotated IoU > 0.5 and angle within 15 deg of a ground truth,
+  plus each ground truth's best anchors; negative: IoU < 0.3 or angle off
+  by 30 deg or more with every ground truth; ``course_lib.detection.matching``),
+  then ``sample_labels``: 256 anchors, at most half positive (Faster R-CNN's).
+  Offsets relative to the anchors, weights 1 (eq. (4)-(5) as printed).
+* **Second stage** (:func:`roi_targets`): the RoIs are the RPN's proposals
+  (``pre_nms_train``/``post_nms_train``, computed without gradient), plus
+  the ground-truth rectangles (Faster R-CNN's habit, so the head sees
+  positives from the first step) and, ours, the sample's labelled negative
+  grasps (``neg_grasps``: too wide, off the object, wrong angle), so the
+  head learns the near misses the metric refuses.  A RoI is positive when
+  its IoU with a ground truth is > 0.5 at an angle within 15 deg, negative
+  when no ground truth reaches IoU 0.4 within 30 deg (the rest are ignored:
+  ours); 64 are sampled per image, up to a quarter positive (Faster R-CNN's).
+  Offsets relative to the RoIs with ``rpn.ROI_WEIGHTS`` (10, 10, 5, 5, 10).
+
+:func:`train_rpn` runs this through ``course_lib.train.fit``: the samples
+are loaded once, and each epoch visits them in a seeded order, every one
+augmented (``course_lib.datasets.augment.augment``: flips, rotations, colour
+jitter, camera effects; the paper expands its data 8x offline, we draw a
+fresh version every epoch), in batches of ``batch_size``.  Adam, a linear
+warm-up over the first epoch's steps is not available per step in ``fit``,
+so the first epoch runs at a third of the rate; then a cosine decay to 5 %
+(ours).  :func:`evaluate_rpn` gives the rectangle-metric accuracy.
+
+>>> from course_lib.datasets import load
+>>> det = train_rpn([load('tiny')[i] for i in range(2)], 'rgb', epochs=1, batch_size=2, progress=False, log=None)
+>>> det.info['epochs'], det.predict(load('tiny')[0]).shape[1]
+(1, 6)
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import torch
+
+from course_lib.checks import check_choice, check_float, check_int, check_sample, check_seed
+from course_lib.detection.anchors import SCALES
+from course_lib.detection.coding import encode
+from course_lib.detection.losses import detection_loss
+from course_lib.detection.matching import assign_targets
+from course_lib.detection.sampling import sample_labels
+from course_lib.rpn import MODALITIES, ROI_WEIGHTS, TwoStageGraspDetector, model_input
+
+__all__ = ["TRAIN_DEFAULTS", "DEFAULT_EPOCHS", "split_scenes", "lr_factor", "rpn_targets", "roi_targets", "detector_loss", "make_batches", "train_rpn",
+           "evaluate_rpn", "predict_all"]
+
+#: The targets' numbers (see the module docstring).
+RPN_MATCH = {"pos_iou": 0.5, "neg_iou": 0.3, "angle_gate_deg": 15.0, "neg_angle_deg": 30.0, "best_per_gt": True}
+ROI_MATCH = {"pos_iou": 0.5, "neg_iou": 0.4, "angle_gate_deg": 15.0, "neg_angle_deg": 30.0, "best_per_gt": False}
+RPN_BATCH, RPN_POSITIVE_FRACTION = 256, 0.5
+ROI_BATCH, ROI_POSITIVE_FRACTION = 64, 0.25
+
+#: train_rpn's defaults: what the shipped checkpoints were trained with.
+TRAIN_DEFAULTS = {"batch_size": 4, "lr": 2e-3, "weight_decay": 1e-4, "grad_clip": 10.0}
+#: Epochs by modality (rgbd runs two streams, about twice the time per image).
+DEFAULT_EPOCHS = {"rgb": 10, "depth": 10, "rgd": 10, "rgbd": 6}
+
+
+# --------------------------------------------------------------------------
+# targets and the loss of eq. (1)
+# --------------------------------------------------------------------------
+
+
+def rpn_targets(anchors: torch.Tensor, gts: torch.Tensor, rng) -> tuple[torch.Tensor, torch.Tensor]:
+    """RPN labels and offsets of one image.
+
+    anchors (N, 5), gts (M, 5) image pixels / radians (M may be 0).  rng: a
+    numpy Generator for the sampling.  Returns (labels (N,) int64 in {1, 0,
+    -1}, 256 sampled at most half positive, the rest -1; target deltas
+    (N, 5), eq. (4)-(5), zero where not positive).
+    """
+    labels, matched, _ = assign_targets(anchors, gts, **RPN_MATCH)
+    labels = torch.as_tensor(labels, device=anchors.device)
+    labels = sample_labels(labels, batch_size=RPN_BATCH, positive_fraction=RPN_POSITIVE_FRACTION, rng=rng)
+    targets = torch.zeros((len(anchors), 5), dtype=anchors.dtype, device=anchors.device)
+    pos = torch.nonzero(labels == 1).flatten()
+    if len(pos):
+        m = torch.as_tensor(matched, device=anchors.device)[pos]
+        targets[pos] = encode(gts[m], anchors[pos])
+    return labels, targets
+
+
+def roi_targets(rois: torch.Tensor, gts: torch.Tensor, rng) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Second-stage RoIs, labels and offsets of one image.
+
+    rois (K, 5): candidates (proposals, ground truths, labelled negatives);
+    gts (M, 5).  Returns (rois (S, 5), labels (S,) in {1, 0}, target deltas
+    (S, 5) coded with ``ROI_WEIGHTS``) for the S <= 64 sampled RoIs (up to a
+    quarter positive).
+    """
+    labels, matched, _ = assign_targets(rois, gts, **ROI_MATCH)
+    labels = torch.as_tensor(labels, device=rois.device)
+    labels = sample_labels(labels, batch_size=ROI_BATCH, positive_fraction=ROI_POSITIVE_FRACTION, rng=rng)
+    keep = torch.nonzero(labels >= 0).flatten()
+    rois, labels = rois[keep], labels[keep]
+    targets = torch.zeros((len(keep), 5), dtype=rois.dtype, device=rois.device)
+    pos = torch.nonzero(labels == 1).flatten()
+    if len(pos):
+        m = torch.as_tensor(matched, device=rois.device)[keep][pos]
+        targets[pos] = encode(gts[m], rois[pos], weights=ROI_WEIGHTS)
+    return rois, labels, targets
+
+
+def detector_loss(model: TwoStageGraspDetector, batch) -> dict:
+    """Eq. (1) for both stages on one batch: a dict 'loss' (the sum) and its four parts.
+
+    batch: ``(images (B, C, H, W), gts (list of B (M_b, 5) tensors), negs
+    (list of B (K_b, 5) labelled negative grasps), seeds (B,) int64)``, as
+    :func:`make_batches` yields.  seeds drive each image's sampling, so a
+    batch gives the same loss every time.
+    """
+    images, gts, negs, seeds = batch
+    s = model.settings
+    p3, logits, deltas = model(images)
+    anchors = model.anchors(p3.shape[-2:])
+    rngs = [np.random.default_rng(int(v)) for v in seeds]
+    labels, targets = zip(*[rpn_targets(anchors, g, r) for g, r in zip(gts, rngs)])
+    rpn = detection_loss(logits.reshape(-1), deltas.reshape(-1, 5), torch.cat(labels), torch.cat(targets))
+    props = model.propose(logits.detach(), deltas.detach(), anchors, images.shape[-2:], s["pre_nms_train"],
+                          s["post_nms_train"])
+    rois, roi_labels, roi_tgts = [], [], []
+    for (boxes, _), g, n, r in zip(props, gts, negs, rngs):
+        cand = torch.cat([boxes, g.to(boxes.dtype), n.to(boxes.dtype)])
+        ro, la, tg = roi_targets(cand, g, r)
+        rois.append(ro), roi_labels.append(la), roi_tgts.append(tg)
+    cls, reg = model.second_stage(p3, rois)
+    roi = detection_loss(cls, reg, torch.cat(roi_labels), torch.cat(roi_tgts))
+    return {"loss": rpn["loss"] + roi["loss"], "rpn_cls": rpn["cls"], "rpn_reg": rpn["reg"], "roi_cls": roi["cls"],
+            "roi_reg": roi["reg"]}
+
+
+# --------------------------------------------------------------------------
+# batches
+# --------------------------------------------------------------------------
+
+
+class _Epoch:
+    """One epoch's batches (an iterable with a length, for the progress bar)."""
+
+    def __init__(self, samples, order, modality, batch_size, augment_fn, rng):
+        self.samples, self.order, self.modality = samples, order, modality
+        self.batch_size, self.augment_fn, self.rng = batch_size, augment_fn, rng
+
+    def __len__(self):
+        return -(-len(self.order) // self.batch_size)
+
+    def __iter__(self):
+        for start in range(0, len(self.order), self.batch_size):
+            chosen = [self.samples[int(i)] for i in self.order[start:start + self.batch_size]]
+            if self.augment_fn is not None:
+                chosen = [self.augment_fn(s, self.rng) for s in chosen]
+            yield collate(chosen, self.modality, self.rng)
+
+
+def collate(samples: list, modality: str, rng) -> tuple:
+    """A training batch of samples (all of one size): ``(images, gts, negs, seeds)`` for :func:`detector_loss`."""
+    shapes = {np.asarray(s["rgb"] if "rgb" in s else s["depth"]).shape[:2] for s in samples}
+    if len(shapes) != 1:
+        raise ValueError(f"samples: a batch needs images of one size, got {sorted(shapes)}")
+    images = torch.stack([model_input(s, modality) for s in samples])
+    gts = [torch.as_tensor(np.asarray(s.get("grasps", np.zeros((0, 5))), np.float32).reshape(-1, 5))
+           for s in samples]
+    negs = [torch.as_tensor(np.asarray(s.get("neg_grasps", np.zeros((0, 5))), np.float32).reshape(-1, 5))
+            for s in samples]
+    seeds = torch.as_tensor(rng.integers(0, 2**62, size=len(samples)), dtype=torch.int64)
+    return images, gts, negs, seeds
+
+
+def make_batches(samples: list, modality: str, batch_size: int, augment: bool = True):
+    """The ``data(epoch, rng)`` callable :func:`course_lib.train.fit` reads.
+
+    Each epoch: every sample once, in the order ``rng.permutation``, each
+    augmented with ``rng`` (when ``augment``), in batches of ``batch_size``
+    (the last may be smaller).
+    """
+    augment_fn = None
+    if augment:
+        from course_lib.datasets.augment import augment as augment_fn
+
+    def data(epoch, rng):
+        return _Epoch(samples, rng.permutation(len(samples)), modality, batch_size, augment_fn, rng)
+
+    return data
+
+
+def _preload(samples, name: str) -> list:
+    """The samples as a list of dicts (loaded once; the keys training reads)."""
+    if isinstance(samples, dict) or isinstance(samples, (str, bytes)):
+        raise ValueError(f"{name}: expected a dataset or a list of sample dicts, got {type(samples).__name__}")
+    keep = ("rgb", "depth", "K", "grasps", "neg_grasps", "objects", "meta")
+    out = []
+    for i in range(len(samples)):
+        s = check_sample(samples[i], f"{name}[{i}]")
+        out.append({k: s[k] for k in keep if k in s})
+    if not out:
+        raise ValueError(f"{name}: no samples to train on")
+    return out
+
+
+# --------------------------------------------------------------------------
+# the loop
+# --------------------------------------------------------------------------
+
+
+def lr_factor(epoch: int, epochs: int) -> float:
+    """The learning-rate factor of an epoch: 1/3 in the first (warm-up), then cosine from 1 down to 0.05 (ours)."""
+    if epochs <= 1:
+        return 1.0
+    if epoch == 0:
+        return 1.0 / 3.0
+    t = (epoch - 1) / max(1, epochs - 2)
+    return 0.05 + 0.95 * 0.5 * (1.0 + math.cos(math.pi * min(1.0, t)))
+
+
+def train_rpn(samples, modality: str = "rgbd", *, val_samples=None, epochs: int | None = None,
+              batch_size: int | None = None, lr: float | None = None, seed: int = 0,
+              augment: bool = True, checkpoint=None, resume: bool = False, overwrite: bool = False,
+              progress: bool = True, device="cpu", scales=SCALES, config: str = "course", backbone: str = "resnet",
+              log=print, history_out=None, data_name: str | None = None, callbacks=None) -> TwoStageGraspDetector:
+    """Train a :class:`~course_lib.rpn.TwoStageGraspDetector` on samples with grasp labels.
+
+    samples: a dataset or a list of sample dicts (rgb, depth, K, grasps;
+    neg_grasps and objects used where present), all of one image size.
+    modality, scales, config, backbone: the detector's.  val_samples:
+    optional held-out samples: their top-1 accuracy after every epoch goes
+    into the history (``val['top1']``) and ``info['val_top1']``.
+    epochs, batch_size, lr: None picks ``TRAIN_DEFAULTS`` (epochs by modality:
+    ``DEFAULT_EPOCHS``).  AdamW (weight decay 1e-4), lr scaled by
+    :func:`lr_factor` per epoch, gradients clipped at norm 10.  seed: the
+    network's initial weights, every epoch's order, augmentation and target
+    sampling (``fit``'s ``(seed, epoch)`` generator); printed through ``log``.
+    augment: ``datasets.augment.augment`` on every sample of every epoch.
+    checkpoint: ``fit``'s training checkpoint (model, optimiser, history: for
+    ``resume``; larger than the shipped file, which ``detector.save(path)``
+    writes).  resume, overwrite: as ``fit``'s.  progress: tqdm bars.
+    device: 'cpu' or 'cuda' (never needed).  log: a callable taking a str
+    (None: quiet).  history_out: a dict that receives ``History.to_dict()``.
+    data_name: recorded in ``info['data']``.  callbacks: ``fit``'s
+    ``cb(epoch, history, model)`` after every epoch (True stops training;
+    e.g. a live loss plot).
+
+    Returns the detector in eval mode with its weights rounded to float16
+    (what ``save`` stores), ``info``: modality, seed, epochs, batch_size, lr,
+    data, n_train, seconds, seconds_per_image, scales, history (loss curve
+    and parts per epoch) and val_top1 where measured.  Raises ValueError
+    naming the argument for bad input.
+    """
+    check_choice(modality, "modality", MODALITIES)
+    epochs = check_int(DEFAULT_EPOCHS[modality] if epochs is None else epochs, "epochs", low=1)
+    batch_size = check_int(TRAIN_DEFAULTS["batch_size"] if batch_size is None else batch_size, "batch_size", low=1)
+    lr = check_float(TRAIN_DEFAULTS["lr"] if lr is None else lr, "lr", low=1e-12)
+    seed = check_seed(seed)
+    if not isinstance(augment, bool):
+        raise ValueError(f"augment: expected True or False, got {augment!r}")
+    say = log or (lambda msg: None)
+    train = _preload(samples, "samples")
+    val = _preload(val_samples, "val_samples") if val_samples is not None else None
+    det = TwoStageGraspDetector(modality, config=config, backbone=backbone, scales=scales, seed=seed)
+    try:
+        det = det.to(torch.device(device))
+    except (RuntimeError, AssertionError, TypeError) as err:
+        raise ValueError(f"device: cannot use {device!r} ({err})") from None
+    say(f"train rpn: modality {modality}, {len(train)} scenes, {epochs} epochs of batch {batch_size}, lr {lr:g}, "
+        f"seed {seed}, augment {augment}, device {device}")
+
+    from course_lib.train import FitConfig, fit
+
+    cfg = FitConfig(epochs=epochs, optimizer="adamw", lr=lr, batch_size=batch_size, seed=seed,
+                    optimizer_kwargs={"weight_decay": TRAIN_DEFAULTS["weight_decay"]},
+                    lr_schedule=lambda e: lr_factor(e, epochs), grad_clip=TRAIN_DEFAULTS["grad_clip"],
+                    log_every=5, progress=progress, desc=f"rpn {modality}")
+    metric_fn = None
+    if val is not None:
+        metric_fn = lambda m, _: {"top1": evaluate_rpn(m, val)["accuracy"]}  # noqa: E731
+    extra = {"arch": det.arch(), "settings": dict(det.settings), "modality": modality}
+    start_epoch = _checkpoint_epoch(checkpoint) if resume else 0
+    t0, c0 = time.perf_counter(), time.process_time()
+    hist = fit(det, detector_loss, make_batches(train, modality, batch_size, augment), cfg, checkpoint=checkpoint,
+               resume=resume, overwrite=overwrite, extra=extra,
+               val_data=(lambda e, r: iter(())) if val is not None else None, metric_fn=metric_fn,
+               callbacks=callbacks)
+    seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
+    h = hist.to_dict()
+    if history_out is not None:
+        history_out.update(h)
+    det.info.update({
+        "modality": modality, "seed": seed, "epochs": hist.epochs, "batch_size": batch_size, "lr": lr,
+        "augment": augment, "data": data_name or "", "n_train": len(train), "seconds": round(seconds, 1),
+        "seconds_per_image": round(sum(h["seconds"]) / max(1, hist.epochs * len(train)), 4),
+        "cpu_seconds_per_image": round(cpu / max(1, (hist.epochs - start_epoch) * len(train)), 4),
+        "input_shape": list(_input_shape(train)), "K": np.mean([np.asarray(s["K"], float) for s in train], 0).tolist(),
+        "scales": list(det.scales), "config": config, "backbone": backbone, "history": h,
+        "torch_threads": torch.get_num_threads(),
+    })
+    if "top1" in h["val"]:
+        det.info["val_top1"] = h["val"]["top1"][-1]
+    say(f"train rpn: done in {seconds:.0f} s; last epoch loss {h['loss'][-1]:.4f}"
+        + (f", val top-1 {100 * det.info['val_top1']:.1f} %" if "val_top1" in det.info else ""))
+    det.round_weights()
+    return det.eval()
+
+
+def _checkpoint_epoch(checkpoint) -> int:
+    """Completed epochs in an existing training checkpoint (0 when there is none)."""
+    from pathlib import Path
+
+    from course_lib.train import load_checkpoint
+
+    if checkpoint is None or not Path(checkpoint).exists():
+        return 0
+    return int(load_checkpoint(checkpoint)["epoch"])
+
+
+def _input_shape(samples) -> tuple[int, int]:
+    """The most common (H, W) of the samples' images."""
+    shapes = [tuple(np.asarray(s["rgb"] if "rgb" in s else s["depth"]).shape[:2]) for s in samples]
+    values, counts = np.unique(np.array(shapes), axis=0, return_counts=True)
+    return tuple(int(v) for v in values[int(np.argmax(counts))])
+
+
+def split_scenes(samples_or_n, seed: int = 0, ratio: float = 0.8, val_fraction: float = 0.1) -> dict:
+    """The one image-wise split ``train rpn``, ``evaluate --model rpn_*`` and the benchmark share.
+
+    samples_or_n: a count n or a sequence (its length is used).  The test
+    side is ``splits.image_wise(n, ratio, seed)``'s; the validation side is
+    cut from the train side by ``splits.image_wise(train, 1 - val_fraction,
+    default_rng([seed, 1]))`` (none when val_fraction is 0).  Returns
+    ``{'train', 'val', 'test'}``, sorted int64 positions.
+
+    >>> s = split_scenes(100)
+    >>> [len(s[k]) for k in ('train', 'val', 'test')]
+    [72, 8, 20]
+    """
+    from course_lib.datasets import splits
+
+    n = samples_or_n if isinstance(samples_or_n, (int, np.integer)) and not isinstance(samples_or_n, bool) \
+        else len(samples_or_n)
+    n = check_int(n, "samples_or_n", low=2)
+    val_fraction = check_float(val_fraction, "val_fraction", low=0.0, high=0.9)
+    train, test = splits.image_wise(n, ratio, seed=check_seed(seed))
+    if val_fraction == 0:
+        return {"train": train, "val": np.zeros(0, np.int64), "test": test}
+    tr, va = splits.image_wise(train, ratio=1.0 - val_fraction, seed=np.random.default_rng([seed, 1]))
+    return {"train": np.sort(tr).astype(np.int64), "val": np.sort(va).astype(np.int64), "test": test}
+
+
+# --------------------------------------------------------------------------
+# evaluation
+# --------------------------------------------------------------------------
+
+
+def predict_all(detector: TwoStageGraspDetector, samples, progress: bool = False) -> list:
+    """``detector.predict`` on every sample: a list of (N, 6) arrays."""
+    from tqdm.auto import tqdm
+
+    return [detector.predict(samples[i]) for i in tqdm(range(len(samples)), disable=not progress, desc="predict")]
+
+
+def evaluate_rpn(detector: TwoStageGraspDetector, samples, top_k: int = 1, progress: bool = False,
+                 only_positive: bool = True) -> dict:
+    """Rectangle-metric accuracy of the detector (``course_lib.metrics.evaluate``) over samples.
+
+    only_positive: count only the scenes with at least one positive grasp
+    (as ``python -m course_lib evaluate`` does).  Returns evaluate's dict plus
+    ``'predictions'`` (the list of (N, 6) arrays) and ``'indices'`` (the samples scored).
+    """
+    from course_lib.metrics import evaluate
+
+    idx = [i for i in range(len(samples)) if not only_positive or len(samples[i].get("grasps", ())) > 0]
+    if not idx:
+        raise ValueError("samples: no scene with a positive grasp to evaluate")
+    chosen = [samples[i] for i in idx]
+    preds = predict_all(detector, chosen, progress)
+    out = evaluate(preds, chosen, top_k=top_k)
+    out["predictions"], out["indices"] = preds, idx
+    return out
