@@ -426,3 +426,14 @@ def test_a_grasp_whose_centre_pixel_comes_from_the_fill_is_dropped():
     out = aug.transform_sample(s, rotation_deg=45.0)
     assert out["meta"]["augment"]["grasps_kept"] == [1]
     assert out["depth"][9, 1] == 0.0 and out["depth"][8, 2] == np.float32(0.7)  # nearest: fill, and not
+
+
+def test_events_pass_through_when_nothing_geometric_is_on(samples):
+    ev = np.array([(0, 1, 2, 1), (5, 3, 0, -1)], dtype=EVENT_DTYPE)
+    out = aug.augment({**samples[0], "events": ev}, np.random.default_rng(0), flip=False, rotate=False)
+    np.testing.assert_array_equal(out["events"], ev)
+    assert not np.shares_memory(out["events"], ev)
+    with pytest.raises(ValueError, match="^shape"):
+        aug.geometry_matrix((0, 5))
+    with pytest.raises(ValueError, match="^flip_h"):
+        aug.transform_sample(samples[0], flip_h="no")

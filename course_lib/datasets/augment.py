@@ -1,10 +1,10 @@
 """Training-time augmentation of a sample: flips, rotations, colour jitter and camera effects.
 
 Jiang et al. (2021) expand their training set eight-fold with flips and
-rotations; the paper names neither the angles nor any photometric change.
-GraspLab's own additions, so that detectors trained on synthetic scenes also
-work on real images, are the colour jitter and the camera effects drawn in the
-spirit of the generator's cameras (``datasets/synthetic/sensor.py``).
+rotations; here the flips and the angle are drawn at random (ours).  The
+colour jitter and the camera effects, drawn in the spirit of the generator's
+cameras (``datasets/synthetic/sensor.py``), are GraspLab's additions, so that
+detectors trained on synthetic scenes also work on real images.
 
 The module is a functional core with one drawing wrapper (``augment``):
 
@@ -74,7 +74,7 @@ __all__ = [
     "augment", "expand",
 ]
 
-# colour jitter ranges (ours; the paper has no photometric augmentation): factors uniform in 1 +- range
+# colour jitter ranges (ours): factors uniform in 1 +- range
 BRIGHTNESS = 0.3  # all channels x U(0.7, 1.3)
 CONTRAST = 0.3  # blend with the image's mean luminance, U(0.7, 1.3)
 SATURATION = 0.3  # blend with each pixel's luminance, U(0.7, 1.3)
@@ -89,9 +89,13 @@ DEPTH_HOLE_FRACTION = (0.0, 0.02)  # extra missing readings, in blobs, uniform f
 DEPTH_HOLE_SIZE_PX = 10  # the blobs' scale: a random field on a grid this coarse, resized
 
 _PER_GRASP = {"grasps": ("grasp_ids",), "neg_grasps": ("neg_grasp_ids", "neg_kinds")}
-_GEOMETRIC_KEYS = {"rgb", "depth", "depth_true", "instances", "objects", "grasps", "neg_grasps", "meta",
-                   "grasp_ids", "neg_grasp_ids", "neg_kinds"}
+_IMAGE_KEYS = {"rgb", "depth", "depth_true", "instances", "objects"}  # resampled; every other key is copied
 _SRGB_TO_DN = (255.0 * sensor.srgb_decode(np.arange(256) / 255.0)).astype(np.float32)  # 8-bit code -> linear DN
+
+
+def _switch(v, name: str) -> bool:
+    """A bool argument (True or False; 1, None and numpy bools are refused), or ValueError naming it."""
+    return checks.check_choice(v, name, (True, False))
 
 
 # --------------------------------------------------------------------------
@@ -109,7 +113,9 @@ def geometry_matrix(shape, flip_h: bool = False, flip_v: bool = False, rotation_
     array([[-1.,  0.,  4.],
            [ 0.,  1.,  0.]])
     """
-    h, w = shape
+    h, w = checks.check_sensor_size(shape, "shape")
+    flip_h, flip_v = _switch(flip_h, "flip_h"), _switch(flip_v, "flip_v")
+    rotation_deg = checks.check_float(rotation_deg, "rotation_deg")
     F = np.eye(3)
     if flip_h:
         F[0] = (-1.0, 0.0, w - 1.0)
@@ -238,6 +244,30 @@ def _record(out: dict, record: dict) -> dict:
     return out
 
 
+def _copy(x):
+    """A deep copy of plain data (dicts, lists, tuples, arrays, scalars), faster than ``copy.deepcopy``."""
+    if isinstance(x, dict):
+        return {k: _copy(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_copy(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return x.copy()
+    if isinstance(x, (str, int, float, bool, type(None), np.generic)):
+        return x
+    if isinstance(x, tuple):
+        return tuple(_copy(v) for v in x)
+    return copy.deepcopy(x)
+
+
+def _take(values, idx: np.ndarray, n: int):
+    """A per-grasp list or array cut to the kept rows ``idx``; left whole when its length is not ``n``."""
+    if len(values) != n:
+        return _copy(values)
+    if isinstance(values, np.ndarray):
+        return values[idx]
+    return [_copy(values[i]) for i in idx]
+
+
 def _transform(sample: dict, flip_h: bool, flip_v: bool, rotation_deg: float) -> tuple[dict, dict]:
     """The geometric map; returns (new sample, record of what it did)."""
     shape = sample["rgb"].shape[:2]
@@ -245,7 +275,7 @@ def _transform(sample: dict, flip_h: bool, flip_v: bool, rotation_deg: float) ->
     code = _flip_code(flip_h, flip_v, rotation_deg)
     if "events" in sample and code != "none":
         raise ValueError("sample['events']: augment does not remap events; drop them or turn flip and rotate off")
-    out = {k: copy.deepcopy(v) for k, v in sample.items() if k not in _GEOMETRIC_KEYS}
+    out = {k: _copy(v) for k, v in sample.items() if k not in _IMAGE_KEYS}
     out["rgb"] = _warp(sample["rgb"], A, False, code)
     for key in ("depth", "depth_true"):
         if key in sample:
@@ -259,31 +289,24 @@ def _transform(sample: dict, flip_h: bool, flip_v: bool, rotation_deg: float) ->
     if objects:
         planes = _pack_masks([o["mask"] for o in objects], shape)
         warped = _warp_planes(planes, A, code)
-        out["objects"] = [dict(copy.deepcopy({k: v for k, v in o.items() if k != "mask"}), mask=m)
+        out["objects"] = [{**_copy({k: v for k, v in o.items() if k != "mask"}), "mask": m}
                           for o, m in zip(objects, _unpack_masks(warped, len(objects)))]
-    elif objects is not None:
-        out["objects"] = []
-    meta = copy.deepcopy(sample.get("meta", {}))
     record = {"flip_h": flip_h, "flip_v": flip_v, "rotation_deg": rotation_deg, "matrix": A.tolist()}
-    for key, lists in _PER_GRASP.items():
+    meta = out.get("meta", {})
+    for key, names in _PER_GRASP.items():
         if key not in sample:
             continue
         g = checks.check_grasps(sample[key], f"sample[{key!r}]")
         mapped = transform_grasps(g, shape, flip_h, flip_v, rotation_deg) if len(g) else g.copy()
         keep = _keep(g, mapped, A, shape, planes, warped) if len(g) else np.zeros(0, bool)
-        out[key] = mapped[keep]
         idx = np.flatnonzero(keep)
+        out[key] = mapped[idx]
         record[f"{key}_kept"] = idx.tolist()
         record[f"{key}_dropped"] = int(len(g) - len(idx))
-        for name in lists:
+        for name in names:  # the per-grasp lists, at the top level (a render) or in meta (a loaded scene)
             for holder, target in ((sample, out), (sample.get("meta", {}), meta)):
-                if name in holder and len(holder[name]) == len(g):
-                    vals = holder[name]
-                    target[name] = vals[idx] if isinstance(vals, np.ndarray) else [copy.deepcopy(vals[i]) for i in idx]
-                elif name in holder and holder is sample:
-                    target[name] = copy.deepcopy(holder[name])
-    if "meta" in sample or meta:
-        out["meta"] = meta
+                if name in holder:
+                    target[name] = _take(holder[name], idx, len(g))
     return out, record
 
 
@@ -369,7 +392,8 @@ def camera_rgb(rgb: np.ndarray, rng, *, response: sensor.ColourResponse | None =
         raise ValueError(f"response: expected a sensor.ColourResponse or None, got {type(response).__name__}")
     dn = cv2.LUT(np.ascontiguousarray(rgb), _SRGB_TO_DN)  # float32 linear DN
     if vignette > 0:
-        dn *= sensor.vignette(rgb.shape[:2], vignette)[..., None]
+        v = sensor.vignette(rgb.shape[:2], vignette)
+        cv2.multiply(dn, cv2.merge([v, v, v]), dst=dn)  # (cv2: a few times numpy's broadcast over 3 channels)
     if checks.check_choice(blur, "blur", (True, False)):
         dn = sensor.lens_blur(dn)
     return sensor.develop(dn, response, read_noise_dn, rng)
@@ -434,10 +458,6 @@ def camera_depth(depth: np.ndarray, rng, *, noise_disparity_px: float = 0.0, hol
 # the drawing wrapper
 
 
-def _switch(v, name: str) -> bool:
-    return checks.check_choice(v, name, (True, False))
-
-
 def augment(sample: dict, rng, *, flip: bool = True, rotate: bool = True, jitter: bool = True, camera: bool = True,
             max_rotation_deg: float = 180.0) -> dict:
     """A new, randomly augmented sample (the input is never changed).
@@ -482,6 +502,8 @@ def augment(sample: dict, rng, *, flip: bool = True, rotate: bool = True, jitter
     flip, rotate, jitter, camera = (_switch(v, n) for v, n in ((flip, "flip"), (rotate, "rotate"),
                                                                 (jitter, "jitter"), (camera, "camera")))
     max_rot = checks.check_float(max_rotation_deg, "max_rotation_deg", low=0.0, high=180.0)
+    if "events" in sample and (flip or rotate):
+        raise ValueError("sample['events']: augment does not remap events; drop them or turn flip and rotate off")
     geo_rng, jit_rng, cam_rng, depth_rng = (np.random.default_rng(int(s)) for s in rng.integers(0, 2**63, size=4))
 
     u = geo_rng.random(3)  # always three draws, so the rotation does not depend on the flip switch
@@ -539,6 +561,6 @@ def expand(samples, factor: int = 8, seed: int = 0, **options) -> list[dict]:
     out = []
     for i in range(n):
         s = _check_geometry_sample(samples[i], f"samples[{i}]")
-        out.append(copy.deepcopy(s))
+        out.append(_copy(s))
         out.extend(augment(s, np.random.default_rng([seed, i, k]), **options) for k in range(1, factor))
     return out
