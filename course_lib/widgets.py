@@ -558,3 +558,102 @@ def __getattr__(name: str):
 
         return HEATMAP_ANGLES_DEG
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+# ----------------------------------------------------------------------------- oriented anchors (notebook 06)
+# course_lib.views.rpn imports torch (the anchors are tensors); it is imported inside these functions too.
+
+
+class AnchorExplorer(W.VBox):
+    """The oriented anchors of one feature-map cell, for a scale set and an angle set.
+
+    Controls: ``.scales`` (a ``Dropdown`` of ``views.rpn.SCALE_SETS``: the
+    paper's (8, 16, 32), (4, 8, 16) and (4, 8, 16, 32)), ``.angles`` (a
+    ``Dropdown`` of ``views.rpn.ANGLE_SETS``: the six angles or a subset),
+    ``.x`` and ``.y`` (``IntSlider``s: the cell's column and row on the
+    stride-8 map).  Outputs: ``.image`` (``ipywidgets.Image``: the image with
+    the cell's anchors, coloured by scale, and a close-up) and ``.report``
+    (``ipywidgets.HTML``: anchors per cell, on the map, their sizes); the
+    anchors themselves are ``.anchors``.  Every change makes one call into
+    :func:`course_lib.views.rpn.anchor_explorer_view`.
+
+    Build it with :func:`anchor_explorer`.
+    """
+
+    def __init__(self, settings: dict):
+        from course_lib.views.rpn import ANGLE_SETS, SCALE_SETS
+
+        self._rgb = settings["rgb"]
+        self._gts = settings["gts"]
+        self._stride = settings["stride"]
+        self._feature_hw = settings["feature_hw"]
+        style = {"description_width": "90px"}
+        layout = W.Layout(width="420px")
+        self.scales = W.Dropdown(options=list(SCALE_SETS.items()), value=settings["scales"], description="scales",
+                                 style=style, layout=layout)
+        self.angles = W.Dropdown(options=list(ANGLE_SETS.items()), value=settings["angles"], description="angles",
+                                 style=style, layout=layout)
+        hf, wf = self._feature_hw
+        col, row = settings["position"]
+        self.x = W.IntSlider(value=col, min=0, max=wf - 1, step=1, description="cell column", style=style,
+                             layout=layout, continuous_update=False)
+        self.y = W.IntSlider(value=row, min=0, max=hf - 1, step=1, description="cell row", style=style,
+                             layout=layout, continuous_update=False)
+        self.image = W.Image(format="png", layout=W.Layout(max_width="100%"))
+        self.report = W.HTML()
+        for c in (self.scales, self.angles, self.x, self.y):
+            c.observe(self._update, names="value")
+        super().__init__([self.image, W.HBox([W.VBox([self.scales, self.angles, self.x, self.y]), self.report],
+                                             layout=_WRAP)])
+        self._update()
+
+    @property
+    def position(self) -> tuple[int, int]:
+        """The cell the sliders pick: (column, row)."""
+        return int(self.x.value), int(self.y.value)
+
+    @property
+    def anchors(self) -> np.ndarray:
+        """(A, 5) the anchors shown: ``views.rpn.cell_anchors`` of the cell, scale set and angle set."""
+        from course_lib.views.rpn import cell_anchors
+
+        return cell_anchors(self._feature_hw, self.position, self.scales.value, self.angles.value,
+                            stride=self._stride)
+
+    def _update(self, change=None) -> None:
+        from course_lib.views.rpn import anchor_explorer_view
+
+        self.image.value, self.report.value = anchor_explorer_view(
+            self._rgb, self.position, self.scales.value, self.angles.value, stride=self._stride, gts=self._gts)
+
+
+def anchor_explorer(sample, scales=(4, 8, 16, 32), angles=None, position=None, stride: int = 8) -> AnchorExplorer:
+    """An explorer of the oriented anchors of one cell of the RPN's feature map, on one image.
+
+    sample: a sample dict with ``rgb`` (its ``grasps``, where present, are
+    drawn thin in green to compare sizes) or an (H, W, 3) uint8 image.
+    scales: the starting scale set, one of ``views.rpn.SCALE_SETS`` (a
+    tuple, or its label).  angles: the starting angle set, one of
+    ``views.rpn.ANGLE_SETS`` (None: the paper's six).  position: the
+    starting cell (column, row); None: the cell under the first grasp's
+    centre.  stride: image pixels per cell (the detector's 8).  The
+    arguments are checked by :func:`course_lib.views.rpn.anchor_explorer_settings`.
+
+    Returns an :class:`AnchorExplorer` (an ``ipywidgets.VBox``): display it,
+    or set ``.scales.value`` / ``.x.value`` etc. and read ``.anchors`` or
+    ``.report.value``.
+
+    >>> app = anchor_explorer(np.zeros((260, 346, 3), np.uint8), position=(3, 2))
+    >>> len(app.anchors), 'class="per-location">24<' in app.report.value
+    (24, True)
+    >>> app.scales.value = (8, 16, 32)
+    >>> len(app.anchors), 'class="per-location">18<' in app.report.value
+    (18, True)
+    """
+    from course_lib.views.rpn import ANGLES, anchor_explorer_settings
+
+    return AnchorExplorer(anchor_explorer_settings(sample, scales, ANGLES if angles is None else angles, position,
+                                                   stride))
+
+
+__all__ += ["AnchorExplorer", "anchor_explorer"]
