@@ -437,3 +437,15 @@ def test_events_pass_through_when_nothing_geometric_is_on(samples):
         aug.geometry_matrix((0, 5))
     with pytest.raises(ValueError, match="^flip_h"):
         aug.transform_sample(samples[0], flip_h="no")
+
+
+def test_a_bare_sample_without_objects_or_meta_is_augmented():
+    """A Cornell-like sample (rgb, depth, K, grasps only): only the in-image and fill rules apply."""
+    rng = np.random.default_rng(0)
+    s = {"rgb": rng.integers(0, 256, (60, 80, 3)).astype(np.uint8),
+         "depth": np.full((60, 80), 0.6, np.float32), "K": np.eye(3),
+         "grasps": np.array([[40.0, 30.0, 10.0, 5.0, 0.3], [1.0, 1.0, 10.0, 5.0, 0.0]])}
+    out = aug.augment(s, np.random.default_rng(4), max_rotation_deg=30.0)
+    assert set(out) == {"rgb", "depth", "K", "grasps", "meta"} and set(s) == {"rgb", "depth", "K", "grasps"}
+    assert 0 in out["meta"]["augment"]["grasps_kept"]  # the central grasp stays
+    assert out["depth"].dtype == np.float32 and out["rgb"].shape == (60, 80, 3)
