@@ -449,3 +449,16 @@ def test_a_bare_sample_without_objects_or_meta_is_augmented():
     assert set(out) == {"rgb", "depth", "K", "grasps", "meta"} and set(s) == {"rgb", "depth", "K", "grasps"}
     assert 0 in out["meta"]["augment"]["grasps_kept"]  # the central grasp stays
     assert out["depth"].dtype == np.float32 and out["rgb"].shape == (60, 80, 3)
+
+
+@settings(max_examples=10)
+@given(i=st.integers(0, N_SAMPLES - 1), seed=st.integers(0, 2**32 - 1))
+def test_the_fill_stays_black_under_the_colour_jitter(samples, i, seed):
+    s = samples[i]
+    out = aug.augment(s, np.random.default_rng(seed), camera=False)
+    rec = out["meta"]["augment"]
+    ones = {"rgb": np.full_like(s["rgb"], 255), "depth": np.ones_like(s["depth"]), "K": s["K"]}
+    fill = aug.transform_sample(ones, rec["flip_h"], rec["flip_v"], rec["rotation_deg"])["depth"] == 0
+    assert np.all(out["depth"][fill] == 0)
+    deep = cv2.erode(fill.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0  # bilinear rgb blends at the edge
+    assert np.all(out["rgb"][deep] == 0)

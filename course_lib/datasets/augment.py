@@ -481,8 +481,10 @@ def augment(sample: dict, rng, *, flip: bool = True, rotate: bool = True, jitter
       noise uniform in DEPTH_NOISE_DISPARITY_PX and holes uniform in
       DEPTH_HOLE_FRACTION (``depth_true`` stays noise-free).
 
-    Order: geometry, then jitter, then the camera (the noise is not
-    resampled).  ``meta['augment']`` records every draw (plain JSON types):
+    Order: jitter (per pixel, so it may come first: the contrast's mean is
+    the image's own and the fill stays 0), geometry, then the camera last,
+    as in a real one (its noise is not resampled, and it sees the fill as a
+    black region: read noise shows there, lifted by the sRGB curve).  ``meta['augment']`` records every draw (plain JSON types):
     flip_h, flip_v, rotation_deg, matrix (2 x 3), grasps_kept /
     neg_grasps_kept (indices into the input's rows) and the dropped counts,
     'jitter' and 'camera' (None where off); a sample augmented twice keeps
@@ -506,17 +508,18 @@ def augment(sample: dict, rng, *, flip: bool = True, rotate: bool = True, jitter
         raise ValueError("sample['events']: augment does not remap events; drop them or turn flip and rotate off")
     geo_rng, jit_rng, cam_rng, depth_rng = (np.random.default_rng(int(s)) for s in rng.integers(0, 2**63, size=4))
 
+    jitter_record = None
+    if jitter:  # per pixel, so before the geometry: the image's mean is its own, and the fill stays 0
+        b, c, s = 1.0 + np.array([BRIGHTNESS, CONTRAST, SATURATION]) * jit_rng.uniform(-1.0, 1.0, 3)
+        hue = float(HUE_DEG * jit_rng.uniform(-1.0, 1.0))
+        sample = {**sample, "rgb": colour_jitter(sample["rgb"], float(b), float(c), float(s), hue)}
+        jitter_record = {"brightness": float(b), "contrast": float(c), "saturation": float(s), "hue_deg": hue}
+
     u = geo_rng.random(3)  # always three draws, so the rotation does not depend on the flip switch
     flip_h, flip_v = (bool(u[0] < 0.5), bool(u[1] < 0.5)) if flip else (False, False)
     angle = float(max_rot * (2.0 * u[2] - 1.0)) if rotate else 0.0
     out, record = _transform(sample, flip_h, flip_v, angle)
-
-    record["jitter"] = None
-    if jitter:
-        b, c, s = 1.0 + np.array([BRIGHTNESS, CONTRAST, SATURATION]) * jit_rng.uniform(-1.0, 1.0, 3)
-        hue = float(HUE_DEG * jit_rng.uniform(-1.0, 1.0))
-        out["rgb"] = colour_jitter(out["rgb"], float(b), float(c), float(s), hue)
-        record["jitter"] = {"brightness": float(b), "contrast": float(c), "saturation": float(s), "hue_deg": hue}
+    record["jitter"] = jitter_record
 
     record["camera"] = None
     if camera:
