@@ -462,3 +462,19 @@ def test_the_fill_stays_black_under_the_colour_jitter(samples, i, seed):
     assert np.all(out["depth"][fill] == 0)
     deep = cv2.erode(fill.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0  # bilinear rgb blends at the edge
     assert np.all(out["rgb"][deep] == 0)
+
+
+@pytest.mark.parametrize("n_objects", [1, 17, 70])
+def test_many_masks_are_packed_and_turned_alike(n_objects):
+    """Masks travel as bits of uint16 planes, four planes a warp call: 17 needs two planes, 70 two calls.
+    Each must come out as that mask alone, as uint8, under cv2.warpAffine with the nearest neighbour."""
+    rng = np.random.default_rng(n_objects)
+    s = _square(40)
+    s["objects"] = [{"id": k + 1, "class": "box", "mask": rng.random((40, 40)) < 0.3} for k in range(n_objects)]
+    out = aug.transform_sample(s, flip_h=True, rotation_deg=33.0)
+    A = aug.geometry_matrix((40, 40), flip_h=True, rotation_deg=33.0)
+    for o, m in zip(out["objects"], s["objects"]):
+        alone = cv2.warpAffine(m["mask"].astype(np.uint8), A, (40, 40), flags=cv2.INTER_NEAREST) > 0
+        np.testing.assert_array_equal(o["mask"], alone)
+        assert o["mask"].dtype == bool and o["id"] == m["id"]
+    assert out["objects"][-1]["mask"].sum() > 0

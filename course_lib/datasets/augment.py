@@ -180,8 +180,10 @@ def _unpack_masks(planes: np.ndarray, n: int) -> list[np.ndarray]:
 
 
 def _warp_planes(planes: np.ndarray, A: np.ndarray, flip_code) -> np.ndarray:
-    chunks = [_warp(np.ascontiguousarray(planes[..., p:p + 4]), A, True, flip_code) for p in range(0, planes.shape[2], 4)]
-    chunks = [c.reshape(planes.shape[0], planes.shape[1], -1) for c in chunks]
+    """The bit planes under A, nearest neighbour, up to four planes (64 masks) a cv2 call."""
+    h, w, n = planes.shape
+    chunks = [_warp(np.ascontiguousarray(planes[..., p:p + 4]), A, True, flip_code) for p in range(0, n, 4)]
+    chunks = [c.reshape(h, w, -1) for c in chunks]
     return np.concatenate(chunks, axis=2)
 
 
@@ -484,11 +486,13 @@ def augment(sample: dict, rng, *, flip: bool = True, rotate: bool = True, jitter
     Order: jitter (per pixel, so it may come first: the contrast's mean is
     the image's own and the fill stays 0), geometry, then the camera last,
     as in a real one (its noise is not resampled, and it sees the fill as a
-    black region: read noise shows there, lifted by the sRGB curve).  ``meta['augment']`` records every draw (plain JSON types):
-    flip_h, flip_v, rotation_deg, matrix (2 x 3), grasps_kept /
-    neg_grasps_kept (indices into the input's rows) and the dropped counts,
-    'jitter' and 'camera' (None where off); a sample augmented twice keeps
-    the earlier record under 'previous'.
+    black region: read noise shows there, lifted by the sRGB curve).
+
+    ``meta['augment']`` records every draw (plain JSON types): flip_h,
+    flip_v, rotation_deg, matrix (2 x 3), grasps_kept / neg_grasps_kept
+    (indices into the input's rows) and the dropped counts, 'jitter' and
+    'camera' (None where off); a sample augmented twice keeps the earlier
+    record under 'previous'.
 
     Raises ValueError naming the argument for a bad sample, rng, switch or
     max_rotation_deg (a number in [0, 180]).
@@ -506,7 +510,7 @@ def augment(sample: dict, rng, *, flip: bool = True, rotate: bool = True, jitter
     max_rot = checks.check_float(max_rotation_deg, "max_rotation_deg", low=0.0, high=180.0)
     if "events" in sample and (flip or rotate):
         raise ValueError("sample['events']: augment does not remap events; drop them or turn flip and rotate off")
-    geo_rng, jit_rng, cam_rng, depth_rng = (np.random.default_rng(int(s)) for s in rng.integers(0, 2**63, size=4))
+    geo_rng, jit_rng, cam_rng, depth_rng = (np.random.default_rng(int(v)) for v in rng.integers(0, 2**63, size=4))
 
     jitter_record = None
     if jitter:  # per pixel, so before the geometry: the image's mean is its own, and the fill stays 0
@@ -547,8 +551,9 @@ def expand(samples, factor: int = 8, seed: int = 0, **options) -> list[dict]:
     seed: version k of sample i uses ``numpy.random.default_rng([seed, i,
     k])``, so a sample's versions do not depend on the others.  options:
     passed to ``augment`` (flip, rotate, jitter, camera, max_rotation_deg).
-    Jiang et al. (2021) name flips and rotations but not the exact set of
-    eight; ours: random draws of ``augment``.  Returns a list of
+    Jiang et al. (2021) expand eight-fold by flips and rotations; which
+    eight versions is not reproduced here (ours: the original and random
+    draws of ``augment``).  Returns a list of
     ``factor * len(samples)`` new dicts (the originals are deep copies).
 
     >>> from course_lib import datasets
