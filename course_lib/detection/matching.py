@@ -25,8 +25,9 @@ regresses toward its own best gt.
 
 :func:`assign_targets` is the fast one: it computes the exact IoU only for
 pairs that could pass a rule (centres within the sum of the circumscribed
-radii, angles within the wider gate).  :func:`assign_targets_reference` is the
-same rules on the full IoU matrix, to read; a test holds the two together.
+radii, angles within a gate, an area ratio that allows the IoU a rule
+needs).  :func:`assign_targets_reference` is the same rules on the full IoU
+matrix, to read; a test holds the two together.
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ import numpy as np
 import torch
 
 from course_lib.checks import check_float, check_grasps
-from course_lib.metrics import angle_diff, iou
+from course_lib.metrics import angle_diff, iou, paired_iou
 
 __all__ = ["assign_targets", "assign_targets_reference"]
 
@@ -85,8 +86,8 @@ def _outputs(labels, matched, best, like):
             torch.as_tensor(best, device=device))
 
 
-def _candidates(a, g, neg_iou, gate, neg_gate) -> np.ndarray:
-    """Sorted indices of the anchors that can pass some rule with some gt; the others have gated IoU 0 with all.
+def _candidates(a, g, neg_iou, gate, neg_gate) -> tuple[np.ndarray, np.ndarray]:
+    """The (anchor, gt) index pairs whose IoU a rule can need; for every other pair, IoU 0 decides the same.
 
     Per gt, cheap bounds first: a pair can overlap only if the circumscribed
     circles meet; it counts for the gated IoU (rules 1 and 2) only if the
@@ -98,7 +99,7 @@ def _candidates(a, g, neg_iou, gate, neg_gate) -> np.ndarray:
     radius_a = np.hypot(a[:, 2], a[:, 3]) / 2
     radius_g = np.hypot(g[:, 2], g[:, 3]) / 2
     area_a, area_g = a[:, 2] * a[:, 3], g[:, 2] * g[:, 3]
-    keep = np.zeros(len(a), dtype=bool)
+    pairs_a, pairs_g = [], []
     for j in range(len(g)):
         reach = radius_a + radius_g[j]
         near = np.flatnonzero((a[:, 0] - g[j, 0]) ** 2 + (a[:, 1] - g[j, 1]) ** 2 <= reach * reach)
@@ -108,8 +109,9 @@ def _candidates(a, g, neg_iou, gate, neg_gate) -> np.ndarray:
         # a gated pair counts for the gated IoU (rules 1, 2 and best_iou); otherwise only
         # for rule 3, which needs IoU >= neg_iou
         useful = (turn < gate) | ((turn < neg_gate) & (ratio >= neg_iou))
-        keep[near[useful]] = True
-    return np.flatnonzero(keep)
+        pairs_a.append(near[useful])
+        pairs_g.append(np.full(int(useful.sum()), j))
+    return np.concatenate(pairs_a), np.concatenate(pairs_g)
 
 
 def assign_targets(anchors, gts, pos_iou=0.5, neg_iou=0.3, angle_gate_deg=15.0, neg_angle_deg=30.0, best_per_gt=True):
@@ -127,12 +129,12 @@ def assign_targets(anchors, gts, pos_iou=0.5, neg_iou=0.3, angle_gate_deg=15.0, 
     elsewhere; ``best_iou`` (N,) float32, that gated IoU (IoU with the gts
     within ``angle_gate_deg``, 0 where none).
 
-    The exact IoU is computed only for the anchors that can pass a rule with
-    some gt: centres no further apart than the sum of the circumscribed radii
-    (else the IoU is 0) and angles within max(angle_gate_deg, neg_angle_deg);
-    :func:`course_lib.metrics.iou` and :func:`course_lib.metrics.angle_diff`
-    then run once, on those anchors against all gts.  The rest are negative
-    with gated IoU 0 (rule 2 never picks an IoU of 0).
+    The exact IoU (:func:`course_lib.metrics.paired_iou`) is computed only
+    for the pairs whose IoU a rule can need: centres no further apart than
+    the sum of the circumscribed radii (else the IoU is 0), and the angle
+    within angle_gate_deg, or within neg_angle_deg with an area ratio that
+    allows IoU >= neg_iou.  Anchors in no such pair are negative with gated
+    IoU 0 (rule 2 never picks an IoU of 0).
 
     Raises ValueError naming the argument for bad boxes, thresholds outside
     0 < neg_iou <= pos_iou <= 1 or angles outside [0, 90] degrees.
@@ -153,13 +155,16 @@ def assign_targets(anchors, gts, pos_iou=0.5, neg_iou=0.3, angle_gate_deg=15.0, 
     n, m = len(a), len(g)
     if m == 0:
         return _outputs(np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros(n, np.float32), anchors)
-    rows = _candidates(a, g, neg_iou, gate, neg_gate)
-    # every other anchor has IoU 0 with every gt it is gated with: negative, IoU 0, matched 0;
-    # the candidates get the rules on their exact IoU and angle matrices
+    ii, jj = _candidates(a, g, neg_iou, gate, neg_gate)
+    # the anchors in no candidate pair have gated IoU 0 with every gt and no IoU >= neg_iou within
+    # neg_angle_deg: negative, best_iou 0, matched 0.  The others get the rules on their rows of the
+    # IoU matrix, exact (metrics.paired_iou) on the candidate pairs and 0 elsewhere
     labels, matched, best = np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros(n, np.float32)
+    rows, row_of = np.unique(ii, return_inverse=True)
     if rows.size:
-        sub = a[rows]
-        labels[rows], matched[rows], best[rows] = _labels_from(iou(sub, g), angle_diff(sub, g), pos_iou, neg_iou,
+        ious = np.zeros((len(rows), m))
+        ious[row_of, jj] = paired_iou(a[ii], g[jj])
+        labels[rows], matched[rows], best[rows] = _labels_from(ious, angle_diff(a[rows], g), pos_iou, neg_iou,
                                                                gate, neg_gate, best_per_gt)
     return _outputs(labels, matched, best, anchors)
 
