@@ -308,7 +308,7 @@ def test_best_per_object_view():
 
 
 def test_roi_grid_points_follow_the_roi_align_convention():
-    """At theta = 90 deg the opening u = (cos t, -sin t) points up the screen: bin column j climbs, row i goes right.
+    """At theta = 90 deg the opening u = (cos t, -sin t) points up the screen: bin columns climb, rows go right."""
     pts = V.roi_grid_points([50.0, 40.0, 14.0, 7.0, math.pi / 2])
     assert pts.shape == (7, 7, 2)
     np.testing.assert_allclose(pts.mean(axis=(0, 1)), [50.0, 40.0], atol=1e-9)
