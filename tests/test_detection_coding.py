@@ -172,3 +172,16 @@ def test_as_box_tensor_passes_a_tensor_through():
     assert as_box_tensor(x, "x") is x
     with pytest.raises(ValueError, match="^x: row 1"):
         as_box_tensor(torch.tensor([[0, 0, 1, 1, 0], [0, 0, 0, 1, 0]], dtype=torch.float32), "x", positive_sides=True)
+
+
+@SOME
+@given(pairs)
+def test_round_trip_in_float32(rows):
+    """The model's path: float32 anchors and gts; the round trip holds to float32 precision, theta in float32's range."""
+    g, a = (t.to(torch.float32) for t in split(rows))
+    back = decode(encode(g, a), a)
+    assert back.dtype == torch.float32
+    np.testing.assert_allclose(back[:, :4].numpy(), g[:, :4].numpy(), rtol=1e-5, atol=2e-4)
+    t = back[:, 4].numpy()
+    assert np.all((t >= np.float32(-HALF)) & (t < np.float32(HALF)))
+    assert np.all(same_angle(t, g[:, 4].numpy()) < 1e-5)

@@ -196,3 +196,17 @@ def test_bad_arguments_name_themselves(kwargs, name):
     args = {"anchors": np.ones((3, 5)), "gts": np.ones((1, 5)), **kwargs}
     with pytest.raises(ValueError, match="^" + name):
         assign_targets(**args)
+
+
+def test_matched_gts_encode_to_targets_that_decode_back():
+    """The training path: anchors -> assign_targets -> encode(gts[matched]) -> decode gives the positives' gts."""
+    from course_lib.detection.coding import decode, encode
+
+    anchors = oriented_anchors((6, 8), 8)
+    gts = torch.tensor([[20.0, 17.0, 11.0, 7.0, 0.1], [40.0, 30.0, 26.0, 15.0, -1.5]])
+    labels, matched, _ = assign_targets(anchors, gts)
+    pos = labels == 1
+    assert int(pos.sum()) >= 2 and set(matched[pos].tolist()) == {0, 1}
+    targets = encode(gts[matched], anchors)
+    back = decode(targets[pos], anchors[pos])
+    torch.testing.assert_close(back[:, :4], gts[matched[pos]][:, :4], rtol=1e-5, atol=1e-4)
