@@ -372,6 +372,14 @@ def roi_grid_points(roi, output_size: int = 7) -> np.ndarray:
     return g[:2] + g[2] * t[None, :, None] * u + g[3] * t[:, None, None] * v
 
 
+def _centred_crop(rgb: np.ndarray, centre, side: int):
+    """A side x side crop centred on ``centre`` (x, y), grey beyond the image: (crop, x0, y0), x0, y0 may be < 0."""
+    x0 = int(round(float(centre[0]))) - side // 2
+    y0 = int(round(float(centre[1]))) - side // 2
+    padded = np.pad(rgb, ((side, side), (side, side), (0, 0)), constant_values=128)
+    return np.ascontiguousarray(padded[y0 + side:y0 + 2 * side, x0 + side:x0 + 2 * side]), x0, y0
+
+
 def pipeline_view(detector, sample: dict, stages: Mapping[str, np.ndarray] | None = None,
                   top_final: int = 5) -> np.ndarray:
     """The four stages of the detector on one image, as pictures: two rows of panels.
@@ -416,9 +424,9 @@ def pipeline_view(detector, sample: dict, stages: Mapping[str, np.ndarray] | Non
            with_title(scores, "2. RPN: best anchor probability per cell")]
     if len(nms):
         best = nms[:1, :5]
-        side = max(float(np.hypot(best[0, 2], best[0, 3])) + 12.0, 24.0)
-        crop, x0, y0, _ = close_up(rgb, np.array([[best[0, 0], best[0, 1], side, side, 0.0]]), 1, 0)
-        z = max(1, min(hgt // crop.shape[0], wid // crop.shape[1]))
+        side = int(math.ceil(max(float(np.hypot(best[0, 2], best[0, 3])) + 12.0, 32.0)))
+        crop, x0, y0 = _centred_crop(rgb, best[0, :2], side)
+        z = max(1, min(hgt // side, wid // side, 8))
         roi = viz.draw_grasps(zoom_image(crop, z), zoomed_grasps(best, x0, y0, z), jaw_color=PRED_JAW_COLOR,
                               opening_color=PRED_OPENING_COLOR, thickness=2, labels=False)
         pts = (roi_grid_points(best[0], detector.roi_size) - [x0, y0]) * z + (z - 1) / 2
