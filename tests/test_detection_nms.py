@@ -85,6 +85,17 @@ def test_opencv_equals_reference(boxes, seed, thr):
 
 
 @SOME
+@given(box_sets, st.integers(0, 2**32 - 1), st.sampled_from([0.0, 0.1, 0.3, 0.5, 0.7, 1.0]),
+       st.none() | st.integers(0, 20))
+def test_exact_path_equals_reference(boxes, seed, thr, max_output):
+    """drop_contained=False: the numpy path and the plain loop agree exactly (the same metrics IoU), ties included."""
+    scores = np.random.default_rng(seed).integers(0, 4, len(boxes)).astype(np.float64)  # many ties
+    fast = rotated_nms(boxes, scores, thr, max_output, drop_contained=False)
+    ref = rotated_nms_reference(boxes, scores, thr, max_output, drop_contained=False)
+    assert fast.tolist() == ref.tolist()
+
+
+@SOME
 @given(box_sets, st.sampled_from([0.1, 0.3, 0.5]))
 def test_reference_properties(boxes, thr):
     """Kept boxes are best first and pairwise IoU <= threshold; every dropped box overlaps a better kept one."""
@@ -108,6 +119,7 @@ def test_nested_boxes_opencv_rule():
     assert rotated_nms(boxes, [0.1, 0.9], 0.5).tolist() == [1]
     assert rotated_nms_reference(boxes, [0.1, 0.9], 0.5).tolist() == [1]
     assert rotated_nms_reference(boxes, [0.1, 0.9], 0.5, drop_contained=False).tolist() == [1, 0]
+    assert rotated_nms(boxes, [0.1, 0.9], 0.5, drop_contained=False).tolist() == [1, 0]
     assert rotated_nms(boxes, [0.9, 0.1], 0.5).tolist() == [0]  # the better nested one drops its holder too
 
 

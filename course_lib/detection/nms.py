@@ -32,7 +32,7 @@ import numpy as np
 import torch
 
 from course_lib.checks import check_float, check_grasps, check_int
-from course_lib.metrics import intersection_area, iou
+from course_lib.metrics import intersection_area, iou, paired_iou
 
 __all__ = ["rotated_nms", "rotated_nms_reference", "to_cv_rotated_rects"]
 
@@ -73,7 +73,7 @@ def to_cv_rotated_rects(boxes) -> list:
     return [((float(x), float(y)), (float(w), float(h)), round(-math.degrees(t), 12)) for x, y, w, h, t in b]
 
 
-def rotated_nms(boxes, scores, iou_threshold=0.5, max_output=None) -> torch.Tensor:
+def rotated_nms(boxes, scores, iou_threshold=0.5, max_output=None, drop_contained=True) -> torch.Tensor:
     """Greedy rotated NMS in OpenCV: indices of the kept boxes, best score first, (K,) int64 tensor.
 
     boxes: (N, 5) ``[x, y, w, h, theta]`` (torch or numpy; pixels, radians;
@@ -81,7 +81,8 @@ def rotated_nms(boxes, scores, iou_threshold=0.5, max_output=None) -> torch.Tens
     a box is dropped when its IoU with a kept, better box is above this (in
     [0, 1]), or when one of the two lies wholly inside the other (OpenCV's
     rule, see the module docstring); max_output: keep at most this many
-    (None: all).  Equal scores keep their input order.  The tensor is on the boxes' device when they are
+    (None: all); drop_contained: False for IoU alone (then the exact numpy
+    path runs instead of OpenCV).  Equal scores keep their input order.  The tensor is on the boxes' device when they are
     a tensor.
 
     OpenCV sees the boxes through :func:`to_cv_rotated_rects` and the scores
@@ -95,6 +96,8 @@ def rotated_nms(boxes, scores, iou_threshold=0.5, max_output=None) -> torch.Tens
     b, order, thr, max_output = _boxes_and_order(boxes, scores, iou_threshold, max_output)
     if len(b) == 0 or max_output == 0:
         return torch.zeros(0, dtype=torch.int64, device=device)
+    if not drop_contained:
+        return torch.as_tensor(_greedy_exact(b, order, thr, max_output), device=device)
     rank_score = np.empty(len(b), dtype=np.float32)
     rank_score[order] = np.arange(len(b), 0, -1, dtype=np.float32)  # best gets N, worst 1 (exact in float32 up to 2**24)
     kept = cv2.dnn.NMSBoxesRotated(to_cv_rotated_rects(b), rank_score.tolist(), 0.0, thr)
@@ -102,6 +105,30 @@ def rotated_nms(boxes, scores, iou_threshold=0.5, max_output=None) -> torch.Tens
     if max_output is not None:
         kept = kept[:max_output]
     return torch.as_tensor(kept, device=device)
+
+
+def _greedy_exact(b: np.ndarray, order: np.ndarray, thr: float, max_output) -> np.ndarray:
+    """Greedy NMS by exact IoU alone: which pairs overlap above thr, then one pass down the order.
+
+    Only pairs whose circumscribed circles meet and whose area ratio (smaller
+    over larger, an upper bound on IoU) is above thr can overlap above thr;
+    their IoU comes from metrics.paired_iou.
+    """
+    s = b[order]  # best first
+    n = len(s)
+    radius = np.hypot(s[:, 2], s[:, 3]) / 2
+    area = s[:, 2] * s[:, 3]
+    d2 = (s[:, None, 0] - s[None, :, 0]) ** 2 + (s[:, None, 1] - s[None, :, 1]) ** 2
+    ratio = np.minimum(area[:, None], area[None, :]) / np.maximum(area[:, None], area[None, :])
+    i, j = np.nonzero(np.triu((d2 <= (radius[:, None] + radius[None, :]) ** 2) & (ratio > thr), k=1))
+    overlaps = np.zeros((n, n), dtype=bool)  # overlaps[i, j]: the better box i drops box j
+    overlaps[i, j] = paired_iou(s[i], s[j]) > thr
+    keep = np.ones(n, dtype=bool)
+    for k in range(n):
+        if keep[k]:
+            keep[k + 1:] &= ~overlaps[k, k + 1:]
+    kept = order[keep]
+    return kept if max_output is None else kept[:max_output]
 
 
 def rotated_nms_reference(boxes, scores, iou_threshold=0.5, max_output=None, drop_contained=True) -> torch.Tensor:
