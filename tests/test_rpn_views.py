@@ -318,12 +318,9 @@ def test_roi_grid_points_follow_the_roi_align_convention():
 
 
 def test_pipeline_view_runs_the_detector_and_restores_its_mode():
-    import torch
-
     from course_lib.rpn import TwoStageGraspDetector
 
-    torch.manual_seed(0)
-    det = TwoStageGraspDetector("rgb").train()
+    det = TwoStageGraspDetector("rgb", seed=0).train()
     s = _rgbd_sample()
     img = V.pipeline_view(det, s)
     assert det.training and img.dtype == np.uint8 and img.ndim == 3
