@@ -123,6 +123,20 @@ def test_nested_boxes_opencv_rule():
     assert rotated_nms(boxes, [0.9, 0.1], 0.5).tolist() == [0]  # the better nested one drops its holder too
 
 
+def test_exact_path_at_the_area_ratio_bound():
+    """Nested aligned boxes 10 x 6 in 10 x 10: IoU = area ratio = 0.6, the largest IoU that ratio allows.
+
+    Above a threshold of 0.5 the worse is dropped, below 0.65 both are kept:
+    the exact path's area-ratio prefilter must not skip a pair at its bound.
+    """
+    boxes = np.array([[0.0, 0, 10, 6, 0.0], [0.0, 0, 10, 10, 0.0], [0.0, 0, 10, 5.8, 0.0]])
+    assert iou(boxes[:1], boxes[1:2])[0, 0] == pytest.approx(0.6)
+    assert rotated_nms(boxes[:2], [0.9, 0.8], 0.5, drop_contained=False).tolist() == [0]
+    assert rotated_nms(boxes[:2], [0.8, 0.9], 0.59, drop_contained=False).tolist() == [1]
+    assert rotated_nms(boxes[:2], [0.9, 0.8], 0.65, drop_contained=False).tolist() == [0, 1]
+    assert rotated_nms(boxes[1:], [0.9, 0.8], 0.59, drop_contained=False).tolist() == [0, 1]  # IoU 0.58: kept
+
+
 def test_empty_and_max_output():
     assert rotated_nms(np.zeros((0, 5)), np.zeros(0)).tolist() == []
     assert rotated_nms_reference(np.zeros((0, 5)), []).tolist() == []

@@ -107,8 +107,8 @@ def _candidates(a, g, neg_iou, gate, neg_gate) -> tuple[np.ndarray, np.ndarray]:
         turn = np.minimum(turn, np.pi - turn)  # the angle difference modulo pi, as metrics.angle_diff
         ratio = np.minimum(area_a[near], area_g[j]) / np.maximum(area_a[near], area_g[j])
         # a gated pair counts for the gated IoU (rules 1, 2 and best_iou); otherwise only
-        # for rule 3, which needs IoU >= neg_iou
-        useful = (turn < gate) | ((turn < neg_gate) & (ratio >= neg_iou))
+        # for rule 3, which needs IoU >= neg_iou (less 1e-9: the computed IoU may round past the ratio)
+        useful = (turn < gate) | ((turn < neg_gate) & (ratio >= neg_iou - 1e-9))
         pairs_a.append(near[useful])
         pairs_g.append(np.full(int(useful.sum()), j))
     return np.concatenate(pairs_a), np.concatenate(pairs_g)

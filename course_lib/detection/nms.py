@@ -111,7 +111,8 @@ def _greedy_exact(b: np.ndarray, order: np.ndarray, thr: float, max_output) -> n
     """Greedy NMS by exact IoU alone: which pairs overlap above thr, then one pass down the order.
 
     Only pairs whose circumscribed circles meet and whose area ratio (smaller
-    over larger, an upper bound on IoU) is above thr can overlap above thr;
+    over larger, an upper bound on IoU) is above thr can overlap above thr
+    (less 1e-9, so that rounding in the IoU cannot pass the bound unseen);
     their IoU comes from metrics.paired_iou.
     """
     s = b[order]  # best first
@@ -120,7 +121,7 @@ def _greedy_exact(b: np.ndarray, order: np.ndarray, thr: float, max_output) -> n
     area = s[:, 2] * s[:, 3]
     d2 = (s[:, None, 0] - s[None, :, 0]) ** 2 + (s[:, None, 1] - s[None, :, 1]) ** 2
     ratio = np.minimum(area[:, None], area[None, :]) / np.maximum(area[:, None], area[None, :])
-    i, j = np.nonzero(np.triu((d2 <= (radius[:, None] + radius[None, :]) ** 2) & (ratio > thr), k=1))
+    i, j = np.nonzero(np.triu((d2 <= (radius[:, None] + radius[None, :]) ** 2) & (ratio > thr - 1e-9), k=1))
     overlaps = np.zeros((n, n), dtype=bool)  # overlaps[i, j]: the better box i drops box j
     overlaps[i, j] = paired_iou(s[i], s[j]) > thr
     keep = np.ones(n, dtype=bool)
