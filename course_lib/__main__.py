@@ -17,6 +17,7 @@ DESCRIPTION = "GraspLab's command line: build data, train and score grasp detect
 EXIT_USER_ERROR = 2
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, what a shell reports for Ctrl-C
 MAX_THREADS = 1024
+MAX_SCALE = 256  # an anchor scale; 1.5 px x 256 = 384 px outgrows the 260 x 346 image
 
 DETECTORS = {
     "mask_centre": "one grasp at each object mask's centre, the train split's mean size, angle 0",
@@ -27,11 +28,27 @@ DETECTORS = {
             "(default data/checkpoints/lenz.pt, made by 'train lenz')",
 }
 
+#: the oriented-anchor two-stage detector's input modes (course_lib.rpn.MODALITIES), and what each reads
+RPN_MODALITIES = {
+    "rgb": "colour (3 channels)",
+    "depth": "depth (1 channel)",
+    "rgd": "red, green and depth in place of blue",
+    "rgbd": "colour and depth in two streams fused before the heads",
+}
+#: the share of train rpn's train side held out for validation (its default --val-fraction)
+_RPN_VAL_FRACTION = 0.1
+for _m, _what in RPN_MODALITIES.items():
+    DETECTORS[f"rpn_{_m}"] = (f"the oriented-anchor two-stage detector (Jiang et al. 2021) on {_what}, from "
+                              f"--checkpoint (default data/checkpoints/rpn_{_m}.pt, made by 'train rpn --modality {_m}')")
+del _m, _what
+
 # What Ctrl-C prints, per command: how to go on.
 RESUME_HINT = {
     "data": "the build is resumable: run the same command again to finish it",
-    "train": "train lenz does not resume: nothing was written; run the same command again to start over "
-             "(--scenes, --epochs and the sizes make it quicker)",
+    "train lenz": "train lenz does not resume: nothing was written; run the same command again to start over "
+                  "(--scenes, --epochs and the sizes make it quicker)",
+    "train rpn": "train rpn resumes: the training state beside --out (NAME.training.pt) holds the last finished "
+                 "epoch, if one finished; run the same command with --resume to go on from it",
     "evaluate": "nothing was written; run the same command again",
     "doctor": "nothing was written",
 }
@@ -106,7 +123,7 @@ def _sequence_count(text: str) -> int:
 def _check_writable(path: Path, overwrite: bool) -> None:
     """Refuse, before any work, an output file that exists (without overwrite) or cannot be written."""
     if path.is_dir():
-        raise ValueError(f"--out: {path} is a folder; give a file name such as {path / 'lenz.pt'}")
+        raise ValueError(f"--out: {path} is a folder; give a file name such as {path / 'model.pt'}")
     if path.exists() and not overwrite:
         raise FileExistsError(f"{path}: exists; pass --overwrite to replace it")
     try:
@@ -151,7 +168,24 @@ def _make_detector(name: str, checkpoint, train_samples):
         from course_lib.lenz.detector import DEFAULT_CHECKPOINT, LenzDetector
 
         return LenzDetector.from_checkpoint(checkpoint or DEFAULT_CHECKPOINT)
+    if name.startswith("rpn_") and name[len("rpn_"):] in RPN_MODALITIES:
+        return _load_rpn(name[len("rpn_"):], checkpoint)
     raise ValueError(f"--model: unknown detector {name!r}; choose from {sorted(DETECTORS)}")
+
+
+def _load_rpn(modality: str, checkpoint):
+    """The two-stage detector of ``checkpoint`` (default data/checkpoints/rpn_<modality>.pt), checked to be that mode."""
+    from course_lib.rpn import DEFAULT_CHECKPOINTS, TwoStageGraspDetector
+
+    path = Path(checkpoint) if checkpoint else DEFAULT_CHECKPOINTS[modality]
+    if not path.is_file():
+        raise FileNotFoundError(f"--checkpoint: {path} does not exist; make it with python -m course_lib train rpn "
+                                f"--modality {modality}" + (f" --out {path}" if checkpoint else ""))
+    det = TwoStageGraspDetector.from_checkpoint(path)
+    trained = det.info.get("modality", getattr(det, "modality", None))
+    if trained != modality:
+        raise ValueError(f"--checkpoint: {path} holds a model of modality {trained}, not {modality}; use --model rpn_{trained}")
+    return det
 
 
 def _cmd_train_lenz(args: argparse.Namespace) -> int:
@@ -219,6 +253,208 @@ def _report_held_out(args: argparse.Namespace, det, test) -> None:
           f"{r['seconds_per_image']:.2f} s and {r['evaluations_per_image']:.0f} network evaluations per image")
 
 
+# ----------------------------------------------------------------------------- train rpn
+def _rpn_split(n: int, seed: int, ratio: float, val_fraction: float) -> dict:
+    """The image-wise split ``train rpn`` makes of a synthetic set: sorted positions 'train', 'val', 'test'."""
+    from course_lib.rpn_training import split_scenes
+
+    return split_scenes(n, seed=seed, ratio=ratio, val_fraction=val_fraction)
+
+
+class _Geometric:
+    """A folder's samples, each read and brought to the detector's input geometry when it is asked for."""
+
+    def __init__(self, ds, positions, shape, depth_interp: str):
+        self.ds, self.positions, self.shape, self.depth_interp = ds, [int(i) for i in positions], shape, depth_interp
+
+    def __len__(self) -> int:
+        return len(self.positions)
+
+    def __getitem__(self, i: int) -> dict:
+        from course_lib.datasets import crop_resize
+
+        if not -len(self) <= i < len(self):
+            raise IndexError(i)
+        return crop_resize.to_geometry(self.ds[self.positions[i]], self.shape, depth_interp=self.depth_interp)
+
+
+def _rpn_scenes(args: argparse.Namespace) -> tuple[object, object, object, list[str], dict]:
+    """(train, validation, held-out test scenes, lines saying how they were split, the split's record).
+
+    A named set or a GraspLab build: the seeded image-wise split, validation cut from the train side.
+    A Cornell, Jacquard or NeuroGrasp-layout folder: one fold's train side (validation cut from it) and its
+    test side, each image cropped and resized to the synthetic 260 x 346, fx 300 px geometry.
+    """
+    import numpy as np
+
+    from course_lib import datasets
+    from course_lib.datasets import folders, splits
+
+    if args.data == "test":
+        raise ValueError("--data test: the fresh-seed test set is kept for scoring (no training or validation set "
+                         "uses its seed); train on tiny, small, full or a folder")
+    layout = "grasplab"
+    if args.data not in datasets.known_names():
+        layout = folders.detect_layout(args.data)
+    if layout == "grasplab":
+        if args.fold is not None:
+            raise ValueError("--fold: only for a Cornell, Jacquard or NeuroGrasp-layout folder; a synthetic set is "
+                             "split image-wise by --seed and --ratio")
+        ds = datasets.load(args.data)
+        parts = _rpn_split(len(ds), args.seed, args.ratio, args.val_fraction)
+        how = f"image-wise split, seed {args.seed}, {args.ratio:.0%} train, {args.val_fraction:.0%} of it for validation"
+        record = {"data": str(args.data), "split": "image_wise", "seed": args.seed, "ratio": args.ratio,
+                  "val_fraction": args.val_fraction}
+        subset = lambda pos: datasets.load(args.data, split=[ds.indices[int(i)] for i in pos])  # noqa: E731
+    else:
+        from course_lib.datasets import crop_resize
+
+        _, ds = folders.open_folder(args.data, jacquard_depth=args.jacquard_depth)
+        fold = 0 if args.fold is None else args.fold
+        if fold >= args.folds:
+            raise ValueError(f"--fold: {fold} is not one of the {args.folds} folds (0..{args.folds - 1})")
+        if args.fold_by == "object":
+            if not hasattr(ds, "object_ids"):
+                raise ValueError(f"--fold-by object: a {layout} folder has no object ids; use --fold-by image")
+            train, test = splits.object_wise(ds.object_ids(), folds=args.folds, seed=args.seed)[fold]
+        else:
+            train, test = splits.image_wise(len(ds), folds=args.folds, seed=args.seed)[fold]
+        n_val = int(np.floor(args.val_fraction * len(train) + 0.5))
+        if 0 < n_val < len(train):  # validation: a seeded share of the fold's train side
+            order = np.random.default_rng([args.seed, 1]).permutation(train)
+            parts = {"train": np.sort(order[n_val:]), "val": np.sort(order[:n_val]), "test": test}
+        else:
+            parts = {"train": train, "val": np.zeros(0, np.int64), "test": test}
+        how = (f"{layout} folder, fold {fold} of {args.folds} ({args.fold_by}-wise, seed {args.seed}), "
+               f"{args.val_fraction:.0%} of its train side for validation; each image cropped and resized to "
+               "260 x 346 (the synthetic geometry, fx 300 px)")
+        record = {"data": str(Path(args.data).resolve()), "split": f"{args.fold_by}_wise_folds", "seed": args.seed,
+                  "fold": fold, "folds": args.folds, "val_fraction": args.val_fraction}
+        shape, _, _ = crop_resize.model_geometry(None)
+        subset = lambda pos: _Geometric(ds, pos, shape, args.depth_resize)  # noqa: E731
+    train_pos = parts["train"]
+    if args.scenes is not None and args.scenes < len(train_pos):
+        train_pos = np.sort(np.random.default_rng(args.seed).choice(train_pos, args.scenes, replace=False))
+    val_pos, test_pos = parts["val"][: args.val_scenes], parts["test"]
+    lines = [f"{how}: {len(parts['train'])} train ({len(train_pos)} used), {len(parts['val'])} validation "
+             f"({len(val_pos)} used), {len(test_pos)} test scenes"]
+    if not len(train_pos):
+        raise ValueError(f"--data: {args.data} leaves no training scene")
+    return (subset(train_pos), subset(val_pos) if len(val_pos) else None, subset(test_pos), lines,
+            {**record, "n_train": int(len(train_pos)), "n_val": int(len(val_pos))})
+
+
+def _check_device(name: str) -> str:
+    """The torch device --device names, refused (before any work) where it is not there."""
+    if name == "cpu":
+        return name
+    import torch
+
+    if not torch.cuda.is_available():
+        raise ValueError(f"--device {name}: torch sees no CUDA GPU here (torch.cuda.is_available() is False); "
+                         "leave --device out to train on the CPU")
+    index = int(name.split(":")[1]) if ":" in name else 0
+    if index >= torch.cuda.device_count():
+        raise ValueError(f"--device {name}: torch sees {torch.cuda.device_count()} CUDA GPU(s), numbered from 0")
+    return name
+
+
+def _training_state(out: Path) -> Path:
+    """Where train rpn keeps fit's training state while it trains: beside --out, removed once --out is written."""
+    return out.with_name(out.stem + ".training" + (out.suffix or ".pt"))
+
+
+def _check_rpn_out(args: argparse.Namespace, out: Path) -> Path:
+    """Refuse, before any work, an --out or a training state that would be replaced or cannot be continued.
+
+    Returns the training state's path (beside --out).
+    """
+    if args.resume and args.overwrite:
+        raise ValueError("--resume, --overwrite: pick one (--resume continues an interrupted run, --overwrite "
+                         "starts afresh)")
+    state = _training_state(out)
+    if args.resume and not state.exists() and out.exists():
+        raise ValueError(f"--resume: {out} is a finished detector and no training state ({state.name}) is left "
+                         "beside it to continue; pass --overwrite to train a new one")
+    _check_writable(out, args.overwrite or (args.resume and state.exists()))
+    if args.resume and state.exists():
+        from course_lib.train import load_checkpoint
+
+        extra = load_checkpoint(state).get("extra", {})
+        made = (extra.get("modality"), list((extra.get("arch") or {}).get("scales", [])))
+        if made != (args.modality, list(args.scales)):
+            raise ValueError(f"--resume: {state} is a run of modality {made[0]} with anchor scales "
+                             f"{','.join(map(str, made[1]))}; repeat its --modality and --scales, or pass --overwrite")
+    elif state.exists() and not args.overwrite:
+        raise FileExistsError(f"{state}: an interrupted run's training state; pass --resume to continue it or "
+                              "--overwrite to start afresh")
+    return state
+
+
+def _cmd_train_rpn(args: argparse.Namespace) -> int:
+    from course_lib.rpn import DEFAULT_CHECKPOINTS
+
+    out = Path(args.out) if args.out else DEFAULT_CHECKPOINTS[args.modality]
+    state = _check_rpn_out(args, out)
+    device = _check_device(args.device)
+    if args.threads:
+        import torch
+
+        torch.set_num_threads(args.threads)
+    train, val, test, lines, record = _rpn_scenes(args)
+    print(f"training the oriented-anchor two-stage detector (Jiang et al. 2021), modality {args.modality}, on "
+          f"{args.data} ({len(train)} training scenes), seed {args.seed}, anchor scales "
+          f"{','.join(map(str, args.scales))}, augmentation {'off' if args.no_augment else 'on'}, device {device}")
+    for line in lines:
+        print(line)
+    print(f"resuming from {state}" if args.resume and state.exists() else
+          f"the training state goes to {state} after every epoch (--resume continues it after an interruption)")
+    det = _train_rpn(args, train, val, state, device)
+    det.info["split"] = record
+    _report_rpn_held_out(args, det, test)
+    det.save(out, overwrite=True)  # checked above: --out was free, or --overwrite / --resume said so
+    state.unlink(missing_ok=True)
+    print(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB); training took {det.info.get('seconds', 0):.0f} s")
+    return 0
+
+
+def _train_rpn(args: argparse.Namespace, train, val, state: Path, device: str):
+    from course_lib.rpn_training import train_rpn
+
+    budget = {k: v for k, v in (("epochs", args.epochs), ("batch_size", args.batch_size), ("lr", args.lr))
+              if v is not None}
+    return train_rpn(train, args.modality, val_samples=val, seed=args.seed, augment=not args.no_augment,
+                     checkpoint=state, resume=args.resume, overwrite=args.overwrite, progress=not args.no_progress,
+                     device=device, scales=tuple(args.scales), log=(lambda msg: None) if args.no_progress else print,
+                     data_name=str(args.data), **budget)
+
+
+def _report_rpn_held_out(args: argparse.Namespace, det, test) -> None:
+    """Top-1 and top-5 of ``det`` on the held-out scenes with a positive grasp, printed and kept in ``det.info``."""
+    import time
+
+    from course_lib import metrics
+
+    keep = [i for i in range(len(test)) if len(test[i]["grasps"])]
+    n_without = len(test) - len(keep)
+    if args.test_scenes is not None:
+        keep = keep[: args.test_scenes]
+    if not keep:
+        print("no held-out scene with a positive grasp: nothing to report")
+        return
+    samples = [test[i] for i in keep]
+    t0 = time.perf_counter()
+    preds = _predict_all(det, samples, "held-out", not args.no_progress)
+    per_image = (time.perf_counter() - t0) / len(samples)
+    top = {k: metrics.evaluate(preds, samples, top_k=k) for k in (1, 5)}
+    det.info.update(test_top1=float(top[1]["accuracy"]), test_top5=float(top[5]["accuracy"]),
+                    test_scenes=int(top[1]["n_images"]))
+    print(f"held-out accuracy (rectangle metric): top-1 {top[1]['accuracy']:.3f} ({top[1]['n_correct']}/"
+          f"{top[1]['n_images']}), top-5 {top[5]['accuracy']:.3f} ({top[5]['n_correct']}/{top[5]['n_images']}) on the "
+          f"test scenes with a positive grasp" + (f" (the {n_without} without one are left out)" if n_without else "")
+          + f"; {per_image:.2f} s per image")
+
+
 def _evaluation_split(args: argparse.Namespace, ds):
     """(train positions, scored positions, how the split was made, why this side is scored)."""
     import numpy as np
@@ -237,6 +473,12 @@ def _evaluation_split(args: argparse.Namespace, ds):
         parts = split_scenes(ds, seed=args.seed, ratio=args.ratio)
         train, test = np.sort(np.concatenate([parts["train"], parts["val"]])), parts["test"]
         how = "object-wise, as train lenz splits"
+        fitted = "the checkpoint was trained on the train side"
+    elif args.model.startswith("rpn_"):
+        # the split `train rpn` trained on: image-wise, by the same seed and ratio (validation on the train side)
+        parts = _rpn_split(len(ds), args.seed, args.ratio, _RPN_VAL_FRACTION)
+        train, test = np.sort(np.concatenate([parts["train"], parts["val"]])), parts["test"]
+        how = "image-wise, as train rpn splits"
         fitted = "the checkpoint was trained on the train side"
     else:
         train, test = splits.image_wise(len(ds), ratio=args.ratio, seed=args.seed)
@@ -345,6 +587,10 @@ def _evaluate_synthetic(args: argparse.Namespace) -> int:
           f"of {len(ds)} ({how}, {args.ratio:.0%} train, seed {args.seed})")
     print(f"why this split: {why}")
     trained = getattr(detector, "info", {}).get("seed")
+    made = getattr(detector, "info", {}).get("split") or {}
+    if args.data != "test" and made.get("ratio") not in (None, args.ratio):
+        print(f"note: the checkpoint was trained on a {made['ratio']:.0%} train split; with --ratio {args.ratio} "
+              f"its test scenes may include scenes it was trained on (pass --ratio {made['ratio']})")
     if trained is not None:
         print(f"the checkpoint was trained with seed {trained}")
         if trained != args.seed and args.split == "test":
@@ -413,7 +659,8 @@ def _evaluate_folder(args: argparse.Namespace, layout: str) -> int:
 
     _, ds = folders.open_folder(args.data, jacquard_depth=args.jacquard_depth)
     train, chosen, which = _folder_positions(args, ds, layout)
-    detector = _make_detector(args.model, args.checkpoint, None) if args.model == "lenz" else None
+    learned = args.model == "lenz" or args.model.startswith("rpn_")
+    detector = _make_detector(args.model, args.checkpoint, None) if learned else None
     shape, K_model, geo_from = crop_resize.model_geometry(detector)
     loaded: dict = {}
 
@@ -423,14 +670,24 @@ def _evaluate_folder(args: argparse.Namespace, layout: str) -> int:
         return loaded[i]
 
     train_samples = None
-    if args.model != "lenz" or args.baseline not in ("none", "lenz"):
+    if not learned or args.baseline not in ("none", args.model):
         train_samples, _ = _with_positives([to_model(int(i)) for i in train])
         if not train_samples:
             raise ValueError(f"--data: no image of {args.data} has a positive grasp to fit the baseline on")
     if detector is None:
         detector = _make_detector(args.model, args.checkpoint, train_samples)
     baseline = _baseline_for(args, train_samples)
+    made = getattr(detector, "info", {}).get("split") or {}
+    mine = made.get("data") == str(Path(args.data).resolve())  # a checkpoint train rpn made on this very folder
+    if mine and args.fold is None:
+        which = which.split(" (")[0]
     print(f"evaluating {args.model!r} on the {layout} folder {args.data}: {len(ds)} images; scoring {which}")
+    if mine and (args.fold, args.folds, args.fold_by, args.seed) != (
+            made.get("fold"), made.get("folds"), made.get("split", "").split("_")[0], made.get("seed")):
+        print(f"note: the checkpoint was trained on the train side of fold {made['fold']} of {made['folds']} "
+              f"({made['split'].split('_')[0]}-wise, seed {made['seed']}) of this folder; pass --fold {made['fold']} "
+              f"--folds {made['folds']} --fold-by {made['split'].split('_')[0]} --seed {made['seed']} to score only its "
+              "held-out side")
     samples, n_without = _with_positives([to_model(int(i)) for i in chosen])
     if n_without:
         print(f"{n_without} images have no positive grasp and are left out")
@@ -496,8 +753,9 @@ def _add_data(sub) -> None:
 
 
 def _add_train(sub) -> None:
-    p = sub.add_parser("train", help="train a detector (lenz) and save its checkpoint", description=(
-        "Train a detector and save its checkpoint.  Models: lenz (Lenz et al. 2015's SSAE sliding-window detector)."))
+    p = sub.add_parser("train", help="train a detector (lenz, rpn) and save its checkpoint", description=(
+        "Train a detector and save its checkpoint.  Models: lenz (Lenz et al. 2015's SSAE sliding-window detector), "
+        "rpn (Jiang et al. 2021's oriented-anchor two-stage detector, four input modes)."))
     models = p.add_subparsers(dest="model", required=True, metavar="model")
     q = models.add_parser("lenz", help="Lenz's SSAE sliding-window detector", formatter_class=argparse.ArgumentDefaultsHelpFormatter,
                           description=(
@@ -541,6 +799,85 @@ def _add_train(sub) -> None:
                    default=None, help="torch threads (default: torch's choice)")
     q.add_argument("--no-progress", action="store_true", help="no progress bars or notes")
     q.set_defaults(func=_cmd_train_lenz)
+    _add_train_rpn(models)
+
+
+def _scales(text: str) -> tuple[int, ...]:
+    """--scales: distinct positive anchor scales, comma-separated, returned ascending."""
+    try:
+        vals = tuple(int(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated anchor scales such as 4,8,16,32, got {text!r}") from None
+    if not all(1 <= v <= MAX_SCALE for v in vals) or len(set(vals)) != len(vals):
+        raise argparse.ArgumentTypeError(f"expected distinct anchor scales from 1 to {MAX_SCALE}, got {text!r}")
+    return tuple(sorted(vals))
+
+
+def _device_name(text: str) -> str:
+    """--device: 'cpu', 'cuda' or 'cuda:N' (whether the GPU is there is checked before training starts)."""
+    import re
+
+    if not re.fullmatch(r"cpu|cuda(:\d{1,3})?", text):
+        raise argparse.ArgumentTypeError(f"expected cpu, cuda or cuda:N, got {text!r}")
+    return text
+
+
+def _add_train_rpn(models) -> None:
+    q = models.add_parser("rpn", help="the oriented-anchor two-stage detector (Jiang et al. 2021)", description=(
+        "Train the oriented-anchor two-stage grasp detector (course_lib.rpn, Jiang et al. 2021): a ResNet and FPN, "
+        "a region proposal network over oriented anchors (six angles, --scales), rotated ROI align and two fully "
+        "connected layers that refine and score each proposal.  A synthetic set is split image-wise by --seed "
+        "(validation from the train side; printed); a Cornell, Jacquard or NeuroGrasp-layout folder trains on the "
+        "train side of --fold, each image cropped and resized to the synthetic 260 x 346, fx 300 px geometry.  "
+        "Training goes through course_lib.train.fit (progress bars; the training state is written beside --out, "
+        "as NAME.training.pt, after every epoch, and --resume continues it after an interruption), then the held-out "
+        "top-1 and top-5 accuracy is printed, the detector is written to --out and the training state removed.  "
+        "--scenes and --epochs make it quicker."))
+    count, positive = _int_in(0, what="a count"), _int_in(1, what="an integer")
+    q.add_argument("--modality", choices=tuple(RPN_MODALITIES), default="rgbd", help=(
+        "input mode: " + "; ".join(f"{k}: {v}" for k, v in RPN_MODALITIES.items()) + " (default: rgbd)"))
+    q.add_argument("--data", default="small", help=(
+        "a named set (tiny, small, full) or a folder: a GraspLab build, or a Cornell, Jacquard or "
+        "NeuroGrasp-layout one (default: small)"))
+    q.add_argument("--out", default=None, help="checkpoint to write (default: data/checkpoints/rpn_MODALITY.pt)")
+    q.add_argument("--overwrite", action="store_true", help="replace --out if it exists (otherwise refuse)")
+    q.add_argument("--resume", action="store_true", help=(
+        "continue an interrupted run from the training state beside --out (NAME.training.pt); repeat its settings"))
+    q.add_argument("--seed", type=_int_in(0, what="a seed"), default=0, help=(
+        "seed of the split, the augmentations and the network (default: 0)"))
+    q.add_argument("--ratio", type=_fraction, default=0.8, help="train share of the image-wise split (default: 0.8)")
+    q.add_argument("--val-fraction", type=_fraction, default=_RPN_VAL_FRACTION, help=(
+        f"share of the train side held out for validation (default: {_RPN_VAL_FRACTION})"))
+    q.add_argument("--epochs", type=positive, default=None, help="training epochs (default: train_rpn's)")
+    q.add_argument("--batch-size", type=positive, default=None, help="scenes per batch (default: train_rpn's)")
+    q.add_argument("--lr", type=_number_in("a positive learning rate", lambda v: 0.0 < v < float("inf")),
+                   default=None, help="learning rate (default: train_rpn's)")
+    q.add_argument("--scales", type=_scales, default=(4, 8, 16, 32), help=(
+        "anchor scales, comma-separated; an anchor's size sqrt(w h) is 1.5 px times its scale (default: 4,8,16,32; "
+        "the paper's ablation also tries 8,16,32 and 4,8,16)"))
+    q.add_argument("--scenes", type=positive, default=None, help=(
+        "train on this many of the training scenes, drawn with the seed (default: all)"))
+    q.add_argument("--val-scenes", type=count, default=40, help="at most this many validation scenes (default: 40)")
+    q.add_argument("--test-scenes", type=count, default=None, help="held-out scenes to report on (default: all)")
+    q.add_argument("--no-augment", action="store_true", help=(
+        "no augmentation (default: flips, rotations, colour jitter and camera effects drawn per scene and epoch)"))
+    q.add_argument("--device", type=_device_name, default="cpu", help=(
+        "cpu (default), or cuda / cuda:N where torch sees a GPU; training never needs one"))
+    q.add_argument("--fold", type=_int_in(0, what="a fold number"), default=None, help=(
+        "folders: train on the train side of this fold (0-based) of --folds and report on its test side (default: 0)"))
+    q.add_argument("--folds", type=_int_in(2, what="a number of folds"), default=5,
+                   help="folders: the number of cross-validation folds (default: 5, the Cornell practice)")
+    q.add_argument("--fold-by", choices=["image", "object"], default="image", help=(
+        "folders: image-wise folds, or object-wise ones (no object on both sides; Cornell needs its z.txt, "
+        "Jacquard uses the model id; default: image)"))
+    q.add_argument("--jacquard-depth", choices=["perfect", "stereo"], default="perfect",
+                   help="Jacquard folders: the rendered (perfect) or the simulated stereo depth (default: perfect)")
+    q.add_argument("--depth-resize", choices=["masked", "nearest"], default="masked", help=(
+        "folders: how depth is resized: masked (average of the valid readings only) or nearest (default: masked)"))
+    q.add_argument("--threads", type=_int_in(1, MAX_THREADS, "a number of threads"),
+                   default=None, help="torch threads (default: torch's choice)")
+    q.add_argument("--no-progress", action="store_true", help="no progress bars or notes")
+    q.set_defaults(func=_cmd_train_rpn)
 
 
 def _iou_list(text: str) -> tuple[float, ...]:
@@ -564,7 +901,7 @@ def _add_evaluate(sub) -> None:
         "for small and full it also scores the fresh-seed test set (load('test'), built if missing, from a seed "
         "no training or validation set uses) beside the split, and prints the seeds.  --data may instead be a "
         "Cornell, Jacquard or NeuroGrasp-layout folder (detected by its file names): each image is cropped to "
-        "the model's aspect ratio and resized to its input geometry (the Lenz detector's: the synthetic "
+        "the model's aspect ratio and resized to its input geometry (the Lenz and RPN detectors': the synthetic "
         "260 x 346, fx 300 px), the ground truth and K are mapped the same way, and the K and depth source "
         "used are printed."))
     p.add_argument("--model", default="mask_centre", choices=sorted(DETECTORS), metavar="MODEL",
@@ -638,7 +975,8 @@ def main(argv: list[str] | None = None) -> int:
         print("error: " + " ".join(str(err).split()), file=sys.stderr)
         return EXIT_USER_ERROR
     except KeyboardInterrupt:
-        print(f"\ninterrupted: {RESUME_HINT[args.command]}", file=sys.stderr)
+        key = f"{args.command} {args.model}" if args.command == "train" else args.command
+        print(f"\ninterrupted: {RESUME_HINT[key]}", file=sys.stderr)
         return EXIT_INTERRUPTED
 
 
