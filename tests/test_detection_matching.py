@@ -30,7 +30,7 @@ def brute_force(anchors, gts, pos_iou=0.5, neg_iou=0.3, gate_deg=15.0, neg_deg=3
     for i in range(n):
         j = int(np.argmax(gated[i]))
         best[i] = gated[i, j]
-        rescued = best_per_gt and any(top[k] > 0 and gated[i, k] == top[k] for k in range(m))
+        rescued = best_per_gt and any(gated[i, k] > 0 and gated[i, k] >= top[k] - 1e-9 for k in range(m))
         if gated[i, j] > pos_iou or rescued:
             labels[i], matched[i] = 1, j
         elif not any(ov[i, k] >= neg_iou and ad[i, k] < neg_deg for k in range(m)):
@@ -128,6 +128,14 @@ def test_best_per_gt_rescues_a_small_gt():
     assert labels.tolist() == [-1, 0]
 
 
+def test_best_per_gt_rescues_no_zero_iou():
+    """A gt whose best gated IoU is tiny (about 1e-12, below the tie tolerance) rescues that anchor, not the IoU-0 ones."""
+    anchors = np.array([[0.0, 0, 10, 10, 0.0], [100.0, 0, 10, 10, 0.0]])
+    gts = np.array([[10.0 - 1e-12, 0.0, 10.0, 10.0, 0.0]])  # overlaps the first by a sliver
+    labels, _, best = assign_targets(anchors, gts)
+    assert 0 < best[0] < 1e-9 and labels.tolist() == [1, 0]
+
+
 def test_best_per_gt_keeps_ties():
     """A gt midway between two equal anchors: both have its highest IoU, both are rescued."""
     anchors = np.array([[0.0, 0, 8, 4, 0.0], [8.0, 0, 8, 4, 0.0], [30.0, 0, 8, 4, 0.0]])
@@ -210,3 +218,20 @@ def test_matched_gts_encode_to_targets_that_decode_back():
     targets = encode(gts[matched], anchors)
     back = decode(targets[pos], anchors[pos])
     torch.testing.assert_close(back[:, :4], gts[matched[pos]][:, :4], rtol=1e-5, atol=1e-4)
+
+
+@settings(max_examples=60, deadline=None)
+@given(gt_lists, st.integers(-3, 3))
+def test_labels_ignore_half_turns_of_the_gts(gts, k):
+    """A gt and its turn by k * pi are the same grasp: the labels and IoUs do not change.
+
+    (The IoUs change by rounding, about 1e-15; rule 2's tie tolerance keeps a
+    symmetric tie a tie.)
+    """
+    gts = np.array(gts).reshape(-1, 5)
+    turned = gts.copy()
+    turned[:, 4] += k * math.pi
+    a = assign_targets(GRID, gts)
+    b = assign_targets(GRID, turned)
+    np.testing.assert_array_equal(a[0].numpy(), b[0].numpy())
+    np.testing.assert_allclose(a[2].numpy(), b[2].numpy(), atol=1e-6)

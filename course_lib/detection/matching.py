@@ -11,7 +11,9 @@ scheme, with the numbers ours):
 2. with ``best_per_gt`` (Faster R-CNN's second rule; ours to keep the small
    grasps, which no anchor may overlap by 0.5): for each gt, its gated
    anchors (angle within ``angle_gate_deg``) with the highest IoU are
-   positive too, ties kept, provided that IoU is > 0;
+   positive too, ties kept (IoUs within ``TIE_TOLERANCE`` = 1e-9 of the
+   highest: a symmetric tie should not hang on rounding), provided that IoU
+   is > 0;
 3. negative: not positive, and no gt has IoU >= ``neg_iou`` (0.3) with it
    within ``neg_angle_deg`` (30 degrees) -- so an anchor over a grasp but
    turned far from it (a right angle, say) is background, which teaches the
@@ -38,7 +40,10 @@ import torch
 from course_lib.checks import check_float, check_grasps
 from course_lib.metrics import angle_diff, iou, paired_iou
 
-__all__ = ["assign_targets", "assign_targets_reference"]
+__all__ = ["TIE_TOLERANCE", "assign_targets", "assign_targets_reference"]
+
+TIE_TOLERANCE = 1e-9
+"""IoUs this close to a gt's highest count as tied with it in rule 2 (ours)."""
 
 
 def _as_numpy_boxes(x, name: str) -> np.ndarray:
@@ -73,7 +78,7 @@ def _labels_from(ious, angles, pos_iou, neg_iou, gate, neg_gate, best_per_gt):
     positive = best > pos_iou  # rule 1
     if best_per_gt:  # rule 2: each gt's best gated anchors, ties kept, when that IoU is > 0
         top = gated.max(axis=0)
-        positive |= ((gated == top[None, :]) & (top[None, :] > 0)).any(axis=1)
+        positive |= ((gated >= top[None, :] - TIE_TOLERANCE) & (gated > 0)).any(axis=1)
     near = ((ious >= neg_iou) & (angles < neg_gate)).any(axis=1)  # rule 3
     labels = np.where(positive, 1, np.where(near, -1, 0)).astype(np.int64)
     return labels, np.where(positive, matched, 0).astype(np.int64), best.astype(np.float32)
@@ -196,7 +201,7 @@ def assign_targets_reference(anchors, gts, pos_iou=0.5, neg_iou=0.3, angle_gate_
         for j in range(len(g)):
             top = gated[:, j].max(initial=0.0)
             if top > 0:
-                positive |= gated[:, j] == top
+                positive |= (gated[:, j] >= top - TIE_TOLERANCE) & (gated[:, j] > 0)
     negative = ~positive & ~((ious >= neg_iou) & (angles < neg_gate)).any(axis=1)
     labels = np.where(positive, 1, np.where(negative, 0, -1)).astype(np.int64)
     return _outputs(labels, np.where(positive, matched, 0).astype(np.int64), best.astype(np.float32), anchors)
