@@ -8,6 +8,8 @@ import re
 import numpy as np
 import pytest
 import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from course_lib.detection.anchors import (ANGLES, BASE_SIZE_PX, PAPER_ANGLES, RATIOS, SCALES, anchors_per_location,
                                           feature_size, oriented_anchors)
@@ -107,3 +109,26 @@ def test_feature_size_bad_arguments():
         feature_size((260,), 8)
     with pytest.raises(ValueError, match=r"^stride"):
         feature_size((260, 346), 0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 6), st.integers(1, 6), st.sampled_from([4, 8, 16, 7.5]),
+       st.lists(st.floats(0.5, 40.0), min_size=1, max_size=4), st.lists(st.floats(0.2, 5.0), min_size=1, max_size=3),
+       st.lists(st.floats(-10.0, 10.0), min_size=1, max_size=7), st.floats(0.5, 4.0))
+def test_layout_for_any_configuration(Hf, Wf, stride, scales, ratios, angles, base):
+    """Row (y * Wf + x) * A + a with a = (i_scale * n_ratio + i_ratio) * n_angle + i_angle, for any sizes."""
+    a = oriented_anchors((Hf, Wf), stride, scales, ratios, angles, base_size=base).double().numpy()
+    nS, nR, nT = len(scales), len(ratios), len(angles)
+    A = nS * nR * nT
+    assert a.shape == (Hf * Wf * A, 5) and anchors_per_location(scales, ratios, angles) == A
+    grid = a.reshape(Hf, Wf, nS, nR, nT, 5)
+    xs, ys = (np.arange(Wf) + 0.5) * stride, (np.arange(Hf) + 0.5) * stride
+    np.testing.assert_allclose(grid[..., 0], np.broadcast_to(xs[None, :, None, None, None], grid.shape[:5]), rtol=1e-6)
+    np.testing.assert_allclose(grid[..., 1], np.broadcast_to(ys[:, None, None, None, None], grid.shape[:5]), rtol=1e-6)
+    size = base * np.array(scales)[:, None] * np.ones(nR)[None, :]
+    w = size * np.sqrt(ratios)[None, :]
+    h = size / np.sqrt(ratios)[None, :]
+    np.testing.assert_allclose(grid[..., 2], np.broadcast_to(w[None, None, :, :, None], grid.shape[:5]), rtol=1e-6)
+    np.testing.assert_allclose(grid[..., 3], np.broadcast_to(h[None, None, :, :, None], grid.shape[:5]), rtol=1e-6)
+    t = normalize_angle(angles)
+    np.testing.assert_allclose(normalize_angle(grid[..., 4] - t + 1e-3) - 1e-3, 0.0, atol=1e-6)
