@@ -75,7 +75,7 @@ from course_lib.detection.nms import rotated_nms
 from course_lib.detection.roi_align import rotated_roi_align
 from course_lib.grasp import normalize_angle
 
-__all__ = ["MODALITIES", "CONFIGS", "BACKBONES", "DEFAULT_SETTINGS", "ROI_WEIGHTS", "STRIDE", "DEFAULT_CHECKPOINTS",
+__all__ = ["MODALITIES", "CONFIGS", "BACKBONES", "DEFAULT_SETTINGS", "ROI_WEIGHTS", "ROI_CONTEXT", "STRIDE", "DEFAULT_CHECKPOINTS",
            "depth_to_255", "model_input", "TwoStageGraspDetector", "RPNHead", "BoxHead", "best_per_object",
            "oriented_anchors", "encode", "decode", "rotated_roi_align"]
 
@@ -89,14 +89,18 @@ CONFIGS = {
     "paper": {"fpn_channels": 256, "head_channels": 256, "fc_channels": 1024, "roi_size": 7},
 }
 
+#: The second stage pools a region this many times the rectangle's sides (ours: our rectangles span one or
+#: two stride-8 cells, and the grid must see the object's edges around the jaws to tell a grasp from a near miss).
+ROI_CONTEXT = 2.0
+
 #: Second-stage box coding weights (x, y, w, h, theta), ours (Faster R-CNN's (10, 10, 5, 5) plus 10 for the angle).
 ROI_WEIGHTS = (10.0, 10.0, 5.0, 5.0, 10.0)
 
 #: The proposal and output settings a detector starts from (plain values; saved in checkpoints).
 DEFAULT_SETTINGS = {
-    "pre_nms_train": 600,  # RPN proposals kept before NMS, in training (rotated NMS is quadratic: ours, for CPU speed)
-    "post_nms_train": 200,  # ... and after it
-    "pre_nms_test": 600,
+    "pre_nms_train": 200,  # RPN proposals kept before NMS, in training (rotated NMS is quadratic: ours, for CPU speed)
+    "post_nms_train": 100,  # ... and after it
+    "pre_nms_test": 400,
     "post_nms_test": 100,
     "rpn_nms_iou": 0.7,  # Faster R-CNN's
     "final_nms_iou": 0.3,  # on the refined rectangles (ours: distinct top-5 rows)
@@ -189,10 +193,12 @@ class _Stream(nn.Module):
                      else VGG16(in_channels=in_channels, seed=seed))
         self.levels = [k for k in ("c3", "c4", "c5") if k in self.body.out_channels]
         self.fpn = FPN({k: self.body.out_channels[k] for k in self.levels}, out_channels=fpn_channels, seed=seed)
+        self.c2_channels = self.body.out_channels.get("c2", 0)
 
     def forward(self, x):
+        """(p3, c2): the FPN's stride-8 map and the backbone's stride-4 one (None where it has none)."""
         feats = self.body(x)
-        return self.fpn({k: feats[k] for k in self.levels})["p3"]
+        return self.fpn({k: feats[k] for k in self.levels})["p3"], feats.get("c2")
 
 
 class RPNHead(nn.Module):
@@ -298,7 +304,10 @@ class TwoStageGraspDetector(nn.Module):
             self.fuse = None
         self.n_anchors = anchors_per_location(self.scales, self.ratios, self.angles)
         self.rpn_head = RPNHead(F_, c["head_channels"], self.n_anchors, seed=seed * 8 + 3)
-        self.box_head = BoxHead(F_, c["roi_size"], c["fc_channels"], seed=seed * 8 + 4)
+        c2 = [st.c2_channels for st in self.streams]
+        self.c2_channels = sum(c2) if all(c2) else 0  # the second stage also pools stride-4 features (ours)
+        self.roi_context = ROI_CONTEXT
+        self.box_head = BoxHead(F_ + self.c2_channels, c["roi_size"], c["fc_channels"], seed=seed * 8 + 4)
         self.roi_size = c["roi_size"]
         self._anchor_cache: dict = {}
 
@@ -326,15 +335,26 @@ class TwoStageGraspDetector(nn.Module):
 
     # --- 2. features -----------------------------------------------------------
 
-    def features(self, x: torch.Tensor) -> torch.Tensor:
-        """Step 2: (B, C, H, W) input -> p3 (B, F, ceil(H / 8), ceil(W / 8)) (rgbd: both streams, fused)."""
+    def feature_maps(self, x: torch.Tensor) -> dict:
+        """Step 2: (B, C, H, W) input -> {'p3': (B, F, ceil(H / 8), ceil(W / 8)), 'c2': (B, C2, ceil(H / 4), ...)}.
+
+        rgbd: p3 of the two streams concatenated and fused (1 x 1 conv + ReLU); c2 of the two streams
+        concatenated.  c2 is None for a backbone without a stride-4 output.
+        """
         if x.ndim != 4 or x.shape[1] != self.in_channels:
             raise ValueError(f"x: expected (B, {self.in_channels}, H, W) for modality {self.modality!r}, "
                              f"got {tuple(x.shape)}")
         if self.fuse is None:
-            return self.streams[0](x)
-        rgb, depth = self.streams[0](x[:, :3]), self.streams[1](x[:, 3:])
-        return F.relu(self.fuse(torch.cat([rgb, depth], 1)))
+            p3, c2 = self.streams[0](x)
+        else:
+            (p_rgb, c_rgb), (p_d, c_d) = self.streams[0](x[:, :3]), self.streams[1](x[:, 3:])
+            p3 = F.relu(self.fuse(torch.cat([p_rgb, p_d], 1)))
+            c2 = torch.cat([c_rgb, c_d], 1) if self.c2_channels else None
+        return {"p3": p3, "c2": c2 if self.c2_channels else None}
+
+    def features(self, x: torch.Tensor) -> torch.Tensor:
+        """Step 2: p3 (B, F, ceil(H / 8), ceil(W / 8)) of a (B, C, H, W) input (rgbd: both streams, fused)."""
+        return self.feature_maps(x)["p3"]
 
     def anchors(self, feature_hw) -> torch.Tensor:
         """The (Hf * Wf * A, 5) oriented anchors of a p3 map of size ``feature_hw``, on the model's device."""
@@ -346,9 +366,14 @@ class TwoStageGraspDetector(nn.Module):
 
     def forward(self, x: torch.Tensor):
         """Steps 2-3: ``(p3, rpn_logits (B, N), rpn_deltas (B, N, 5))`` for N anchors."""
-        p3 = self.features(x)
-        logits, deltas = self.rpn_head(p3)
-        return p3, logits, deltas
+        maps, logits, deltas = self.run(x)
+        return maps["p3"], logits, deltas
+
+    def run(self, x: torch.Tensor):
+        """Steps 2-3 keeping every feature map: ``(maps, rpn_logits, rpn_deltas)`` (maps: :meth:`feature_maps`)."""
+        maps = self.feature_maps(x)
+        logits, deltas = self.rpn_head(maps["p3"])
+        return maps, logits, deltas
 
     # --- 4. proposals ----------------------------------------------------------
 
@@ -380,16 +405,27 @@ class TwoStageGraspDetector(nn.Module):
 
     # --- 5.-6. second stage ----------------------------------------------------
 
-    def second_stage(self, p3: torch.Tensor, rois: list) -> tuple[torch.Tensor, torch.Tensor]:
-        """Steps 5-6: rotated ROI align of each image's RoIs on p3, then the box head.
+    def roi_regions(self, rois: torch.Tensor) -> torch.Tensor:
+        """The regions the second stage pools: each rectangle with its sides times ``roi_context`` (ours)."""
+        return torch.cat([rois[:, :2], rois[:, 2:4] * self.roi_context, rois[:, 4:5]], 1)
 
-        p3 (B, F, Hf, Wf); rois: a list of B (K_b, 5) rectangles in image pixels.
+    def second_stage(self, maps: dict, rois: list) -> tuple[torch.Tensor, torch.Tensor]:
+        """Steps 5-6: rotated ROI align of each image's RoIs, then the box head.
+
+        maps: :meth:`feature_maps`' dict; rois: a list of B (K_b, 5) rectangles in image pixels.
+        Each RoI's region (:meth:`roi_regions`) is pooled as a ``roi_size`` square grid from p3
+        (stride 8) and, where there is one, from c2 (stride 4; ours, for the detail a stride-8 map
+        lacks at our rectangles' size); the two are stacked along the channels.
         Returns (logits (K,), deltas (K, 5)) for the K = sum K_b RoIs in order.
         """
+        p3 = maps["p3"]
         idx = torch.cat([torch.full((len(r), 1), float(b), device=p3.device) for b, r in enumerate(rois)])
-        rows = torch.cat([idx, torch.cat(list(rois)).to(p3.dtype)], 1)
-        pooled = rotated_roi_align(p3, rows, output_size=(self.roi_size, self.roi_size), spatial_scale=1.0 / STRIDE,
-                                   sampling_ratio=2)
+        rows = torch.cat([idx, self.roi_regions(torch.cat(list(rois)).to(p3.dtype))], 1)
+        size = (self.roi_size, self.roi_size)
+        pooled = rotated_roi_align(p3, rows, output_size=size, spatial_scale=1.0 / STRIDE, sampling_ratio=2)
+        if maps.get("c2") is not None:
+            fine = rotated_roi_align(maps["c2"], rows, output_size=size, spatial_scale=2.0 / STRIDE, sampling_ratio=2)
+            pooled = torch.cat([pooled, fine], 1)
         return self.box_head(pooled)
 
     # --- 7. output ---------------------------------------------------------------
@@ -405,11 +441,11 @@ class TwoStageGraspDetector(nn.Module):
         'rpn', 'nms', 'final' of (N, 6) tensors.
         """
         s = self.settings
-        p3, logits, deltas = self(x)
-        anchors = self.anchors(p3.shape[-2:])
+        maps, logits, deltas = self.run(x)
+        anchors = self.anchors(maps["p3"].shape[-2:])
         props = self.propose(logits, deltas, anchors, x.shape[-2:], s["pre_nms_test"], s["post_nms_test"],
                              keep_before_nms=keep_stages)
-        cls, reg = self.second_stage(p3, [p[0] for p in props])
+        cls, reg = self.second_stage(maps, [p[0] for p in props])
         out, start = [], 0
         for prop in props:
             boxes = prop[0]

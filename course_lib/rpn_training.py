@@ -58,17 +58,19 @@ from course_lib.detection.matching import assign_targets
 from course_lib.detection.sampling import sample_labels
 from course_lib.rpn import MODALITIES, ROI_WEIGHTS, TwoStageGraspDetector, model_input
 
-__all__ = ["TRAIN_DEFAULTS", "DEFAULT_EPOCHS", "split_scenes", "lr_factor", "rpn_targets", "roi_targets", "detector_loss", "make_batches", "train_rpn",
+__all__ = ["TRAIN_DEFAULTS", "DEFAULT_EPOCHS", "split_scenes", "lr_factor", "rpn_targets", "roi_targets",
+           "detector_loss", "make_batches", "train_rpn",
            "evaluate_rpn", "predict_all"]
 
 #: The targets' numbers (see the module docstring).
-RPN_MATCH = {"pos_iou": 0.5, "neg_iou": 0.3, "angle_gate_deg": 15.0, "neg_angle_deg": 30.0, "best_per_gt": True}
+RPN_MATCH = {"pos_iou": 0.4, "neg_iou": 0.3, "angle_gate_deg": 15.0, "neg_angle_deg": 30.0, "best_per_gt": True}
 ROI_MATCH = {"pos_iou": 0.5, "neg_iou": 0.4, "angle_gate_deg": 15.0, "neg_angle_deg": 30.0, "best_per_gt": False}
 RPN_BATCH, RPN_POSITIVE_FRACTION = 256, 0.5
-ROI_BATCH, ROI_POSITIVE_FRACTION = 64, 0.25
+ROI_BATCH, ROI_POSITIVE_FRACTION = 128, 0.25
+CROP_FOCUS = 0.8  # share of training crops centred near a grasp (ours)
 
 #: train_rpn's defaults: what the shipped checkpoints were trained with.
-TRAIN_DEFAULTS = {"batch_size": 4, "lr": 2e-3, "weight_decay": 1e-4, "grad_clip": 10.0}
+TRAIN_DEFAULTS = {"crop": (128, 176), "batch_size": 8, "lr": 2e-3, "weight_decay": 1e-4, "grad_clip": 10.0}
 #: Epochs by modality (rgbd runs two streams, about twice the time per image).
 DEFAULT_EPOCHS = {"rgb": 10, "depth": 10, "rgd": 10, "rgbd": 6}
 
@@ -128,8 +130,8 @@ def detector_loss(model: TwoStageGraspDetector, batch) -> dict:
     """
     images, gts, negs, seeds = batch
     s = model.settings
-    p3, logits, deltas = model(images)
-    anchors = model.anchors(p3.shape[-2:])
+    maps, logits, deltas = model.run(images)
+    anchors = model.anchors(maps["p3"].shape[-2:])
     rngs = [np.random.default_rng(int(v)) for v in seeds]
     labels, targets = zip(*[rpn_targets(anchors, g, r) for g, r in zip(gts, rngs)])
     rpn = detection_loss(logits.reshape(-1), deltas.reshape(-1, 5), torch.cat(labels), torch.cat(targets))
@@ -137,12 +139,13 @@ def detector_loss(model: TwoStageGraspDetector, batch) -> dict:
                           s["post_nms_train"])
     rois, roi_labels, roi_tgts = [], [], []
     for (boxes, _), g, n, r in zip(props, gts, negs, rngs):
-        cand = torch.cat([boxes, g.to(boxes.dtype), n.to(boxes.dtype)])
+        g = g.to(boxes.dtype)
+        cand = torch.cat([boxes, g, n.to(boxes.dtype)])
         ro, la, tg = roi_targets(cand, g, r)
         rois.append(ro), roi_labels.append(la), roi_tgts.append(tg)
-    cls, reg = model.second_stage(p3, rois)
+    cls, reg = model.second_stage(maps, rois)
     roi = detection_loss(cls, reg, torch.cat(roi_labels), torch.cat(roi_tgts))
-    return {"loss": rpn["loss"] + roi["loss"], "rpn_cls": rpn["cls"], "rpn_reg": rpn["reg"], "roi_cls": roi["cls"],
+    return {"loss": rpn["total"] + roi["total"], "rpn_cls": rpn["cls"], "rpn_reg": rpn["reg"], "roi_cls": roi["cls"],
             "roi_reg": roi["reg"]}
 
 
@@ -154,9 +157,9 @@ def detector_loss(model: TwoStageGraspDetector, batch) -> dict:
 class _Epoch:
     """One epoch's batches (an iterable with a length, for the progress bar)."""
 
-    def __init__(self, samples, order, modality, batch_size, augment_fn, rng):
+    def __init__(self, samples, order, modality, batch_size, augment_fn, crop, rng):
         self.samples, self.order, self.modality = samples, order, modality
-        self.batch_size, self.augment_fn, self.rng = batch_size, augment_fn, rng
+        self.batch_size, self.augment_fn, self.crop, self.rng = batch_size, augment_fn, crop, rng
 
     def __len__(self):
         return -(-len(self.order) // self.batch_size)
@@ -166,36 +169,81 @@ class _Epoch:
             chosen = [self.samples[int(i)] for i in self.order[start:start + self.batch_size]]
             if self.augment_fn is not None:
                 chosen = [self.augment_fn(s, self.rng) for s in chosen]
-            yield collate(chosen, self.modality, self.rng)
+            yield collate(chosen, self.modality, self.rng, crop=self.crop)
 
 
-def collate(samples: list, modality: str, rng) -> tuple:
-    """A training batch of samples (all of one size): ``(images, gts, negs, seeds)`` for :func:`detector_loss`."""
+def crop_window(shape, size, grasps, rng, focus: float = CROP_FOCUS) -> tuple[int, int]:
+    """The top-left corner (y0, x0) of a training crop of ``size`` (h, w) in an image of ``shape`` (H, W).
+
+    With probability ``focus`` the crop is centred near a random ground-truth grasp (its centre
+    moved by up to a third of the crop), else anywhere; always inside the image (ours: most of a
+    scene is table, and a crop around the objects spends the step on the grasps).
+    """
+    H, W = shape
+    h, w = min(size[0], H), min(size[1], W)
+    if len(grasps) and rng.random() < focus:
+        cx, cy = np.asarray(grasps, float)[rng.integers(len(grasps)), :2] + rng.uniform(-1 / 3, 1 / 3, 2) * (w, h)
+    else:
+        cx, cy = rng.uniform(0, W), rng.uniform(0, H)
+    x0 = int(np.clip(round(cx - w / 2), 0, W - w))
+    y0 = int(np.clip(round(cy - h / 2), 0, H - h))
+    return y0, x0
+
+
+def _shift(g: np.ndarray, y0: int, x0: int, h: int, w: int) -> np.ndarray:
+    """Rectangles moved into a crop at (y0, x0) of size (h, w); those whose centre falls outside dropped."""
+    g = np.asarray(g, np.float32).reshape(-1, 5).copy()
+    g[:, 0] -= x0
+    g[:, 1] -= y0
+    inside = (g[:, 0] >= 0) & (g[:, 0] < w) & (g[:, 1] >= 0) & (g[:, 1] < h)
+    return g[inside]
+
+
+def collate(samples: list, modality: str, rng, crop=None) -> tuple:
+    """A training batch: ``(images (B, C, h, w), gts, negs, seeds)`` for :func:`detector_loss`.
+
+    samples: sample dicts of one image size.  crop: None (whole images) or (h, w): each input is
+    :func:`model_input` of the whole image (so the depth normalisation is the scene's), then cut to
+    the window of :func:`crop_window`; the rectangles move with it.  gts, negs: lists of (M, 5)
+    float32 tensors (positives, labelled negatives); seeds: (B,) int64 for the target sampling.
+    """
     shapes = {np.asarray(s["rgb"] if "rgb" in s else s["depth"]).shape[:2] for s in samples}
     if len(shapes) != 1:
         raise ValueError(f"samples: a batch needs images of one size, got {sorted(shapes)}")
-    images = torch.stack([model_input(s, modality) for s in samples])
-    gts = [torch.as_tensor(np.asarray(s.get("grasps", np.zeros((0, 5))), np.float32).reshape(-1, 5))
-           for s in samples]
-    negs = [torch.as_tensor(np.asarray(s.get("neg_grasps", np.zeros((0, 5))), np.float32).reshape(-1, 5))
-            for s in samples]
+    (H, W), = shapes
+    images, gts, negs = [], [], []
+    for s in samples:
+        x = model_input(s, modality)
+        g = np.asarray(s.get("grasps", np.zeros((0, 5))), np.float32).reshape(-1, 5)
+        n = np.asarray(s.get("neg_grasps", np.zeros((0, 5))), np.float32).reshape(-1, 5)
+        if crop:
+            h, w = min(crop[0], H), min(crop[1], W)
+            y0, x0 = crop_window((H, W), (h, w), g, rng)
+            x = x[:, y0:y0 + h, x0:x0 + w]
+            g, n = _shift(g, y0, x0, h, w), _shift(n, y0, x0, h, w)
+        images.append(x)
+        gts.append(torch.from_numpy(g))
+        negs.append(torch.from_numpy(n))
     seeds = torch.as_tensor(rng.integers(0, 2**62, size=len(samples)), dtype=torch.int64)
-    return images, gts, negs, seeds
+    return torch.stack(images), gts, negs, seeds
 
 
-def make_batches(samples: list, modality: str, batch_size: int, augment: bool = True):
+def make_batches(samples: list, modality: str, batch_size: int, augment: bool = True, crop=None):
     """The ``data(epoch, rng)`` callable :func:`course_lib.train.fit` reads.
 
     Each epoch: every sample once, in the order ``rng.permutation``, each
-    augmented with ``rng`` (when ``augment``), in batches of ``batch_size``
-    (the last may be smaller).
+    augmented with ``rng`` (when ``augment``) and cut to ``crop`` (see
+    :func:`collate`), in batches of ``batch_size`` (the last may be smaller).
     """
     augment_fn = None
     if augment:
-        from course_lib.datasets.augment import augment as augment_fn
+        from course_lib.datasets.augment import augment as _augment
+
+        options = augment if isinstance(augment, dict) else {}
+        augment_fn = lambda s, rng: _augment(s, rng, **options)  # noqa: E731
 
     def data(epoch, rng):
-        return _Epoch(samples, rng.permutation(len(samples)), modality, batch_size, augment_fn, rng)
+        return _Epoch(samples, rng.permutation(len(samples)), modality, batch_size, augment_fn, crop, rng)
 
     return data
 
@@ -233,7 +281,8 @@ def train_rpn(samples, modality: str = "rgbd", *, val_samples=None, epochs: int 
               batch_size: int | None = None, lr: float | None = None, seed: int = 0,
               augment: bool = True, checkpoint=None, resume: bool = False, overwrite: bool = False,
               progress: bool = True, device="cpu", scales=SCALES, config: str = "course", backbone: str = "resnet",
-              log=print, history_out=None, data_name: str | None = None, callbacks=None) -> TwoStageGraspDetector:
+              log=print, history_out=None, data_name: str | None = None, callbacks=None,
+              crop=None) -> TwoStageGraspDetector:
     """Train a :class:`~course_lib.rpn.TwoStageGraspDetector` on samples with grasp labels.
 
     samples: a dataset or a list of sample dicts (rgb, depth, K, grasps;
@@ -247,6 +296,10 @@ def train_rpn(samples, modality: str = "rgbd", *, val_samples=None, epochs: int 
     network's initial weights, every epoch's order, augmentation and target
     sampling (``fit``'s ``(seed, epoch)`` generator); printed through ``log``.
     augment: ``datasets.augment.augment`` on every sample of every epoch.
+    crop: training crops (h, w) cut from the augmented scenes (:func:`collate`;
+    None: ``TRAIN_DEFAULTS['crop']``, False: whole images).  The detector
+    is fully convolutional and predicts on whole images; a crop around the
+    objects costs a quarter of a whole image's step (ours, for CPU time).
     checkpoint: ``fit``'s training checkpoint (model, optimiser, history: for
     ``resume``; larger than the shipped file, which ``detector.save(path)``
     writes).  resume, overwrite: as ``fit``'s.  progress: tqdm bars.
@@ -267,8 +320,9 @@ def train_rpn(samples, modality: str = "rgbd", *, val_samples=None, epochs: int 
     batch_size = check_int(TRAIN_DEFAULTS["batch_size"] if batch_size is None else batch_size, "batch_size", low=1)
     lr = check_float(TRAIN_DEFAULTS["lr"] if lr is None else lr, "lr", low=1e-12)
     seed = check_seed(seed)
-    if not isinstance(augment, bool):
-        raise ValueError(f"augment: expected True or False, got {augment!r}")
+    if not isinstance(augment, (bool, dict)):
+        raise ValueError(f"augment: expected True, False or a dict of augment() options, got {augment!r}")
+    crop = _check_crop(TRAIN_DEFAULTS["crop"] if crop is None else crop)
     say = log or (lambda msg: None)
     train = _preload(samples, "samples")
     val = _preload(val_samples, "val_samples") if val_samples is not None else None
@@ -278,7 +332,7 @@ def train_rpn(samples, modality: str = "rgbd", *, val_samples=None, epochs: int 
     except (RuntimeError, AssertionError, TypeError) as err:
         raise ValueError(f"device: cannot use {device!r} ({err})") from None
     say(f"train rpn: modality {modality}, {len(train)} scenes, {epochs} epochs of batch {batch_size}, lr {lr:g}, "
-        f"seed {seed}, augment {augment}, device {device}")
+        f"seed {seed}, augment {augment}, crop {crop or 'none'}, device {device}")
 
     from course_lib.train import FitConfig, fit
 
@@ -292,7 +346,7 @@ def train_rpn(samples, modality: str = "rgbd", *, val_samples=None, epochs: int 
     extra = {"arch": det.arch(), "settings": dict(det.settings), "modality": modality}
     start_epoch = _checkpoint_epoch(checkpoint) if resume else 0
     t0, c0 = time.perf_counter(), time.process_time()
-    hist = fit(det, detector_loss, make_batches(train, modality, batch_size, augment), cfg, checkpoint=checkpoint,
+    hist = fit(det, detector_loss, make_batches(train, modality, batch_size, augment, crop), cfg, checkpoint=checkpoint,
                resume=resume, overwrite=overwrite, extra=extra,
                val_data=(lambda e, r: iter(())) if val is not None else None, metric_fn=metric_fn,
                callbacks=callbacks)
@@ -302,7 +356,7 @@ def train_rpn(samples, modality: str = "rgbd", *, val_samples=None, epochs: int 
         history_out.update(h)
     det.info.update({
         "modality": modality, "seed": seed, "epochs": hist.epochs, "batch_size": batch_size, "lr": lr,
-        "augment": augment, "data": data_name or "", "n_train": len(train), "seconds": round(seconds, 1),
+        "augment": augment, "crop": list(crop) if crop else None, "data": data_name or "", "n_train": len(train), "seconds": round(seconds, 1),
         "seconds_per_image": round(sum(h["seconds"]) / max(1, hist.epochs * len(train)), 4),
         "cpu_seconds_per_image": round(cpu / max(1, (hist.epochs - start_epoch) * len(train)), 4),
         "input_shape": list(_input_shape(train)), "K": np.mean([np.asarray(s["K"], float) for s in train], 0).tolist(),
@@ -315,6 +369,15 @@ def train_rpn(samples, modality: str = "rgbd", *, val_samples=None, epochs: int 
         + (f", val top-1 {100 * det.info['val_top1']:.1f} %" if "val_top1" in det.info else ""))
     det.round_weights()
     return det.eval()
+
+
+def _check_crop(crop):
+    """False or a pair of ints >= 32 (h, w)."""
+    if crop is False:
+        return False
+    if isinstance(crop, (str, bytes, bool)) or not hasattr(crop, "__len__") or len(crop) != 2:
+        raise ValueError(f"crop: expected (h, w), None or False, got {crop!r}")
+    return tuple(check_int(v, "crop", low=32) for v in crop)
 
 
 def _checkpoint_epoch(checkpoint) -> int:

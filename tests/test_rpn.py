@@ -74,7 +74,7 @@ def test_stage_shapes_every_modality(scene, modality):
     props = det.propose(logits, deltas, det.anchors(p3.shape[-2:]), x.shape[-2:], 300, 50)
     boxes, scores = props[0]
     assert boxes.shape[1] == 5 and 0 < len(boxes) <= 50 and scores.shape == (len(boxes),)
-    cls, reg = det.second_stage(p3, [boxes])
+    cls, reg = det.second_stage(det.feature_maps(x), [boxes])
     assert cls.shape == (len(boxes),) and reg.shape == (len(boxes), 5)
 
 
@@ -112,7 +112,7 @@ def test_rgbd_fuses_two_streams(scene):
         assert not torch.allclose(det.features(rgb_changed), base)  # both streams reach the fused map
         assert not torch.allclose(det.features(depth_changed), base)
         # the fusion is the concatenation of the two streams' p3 through the 1x1 conv
-        both = torch.cat([det.streams[0](x[:, :3]), det.streams[1](x[:, 3:])], 1)
+        both = torch.cat([det.streams[0](x[:, :3])[0], det.streams[1](x[:, 3:])[0]], 1)
         assert torch.allclose(torch.relu(det.fuse(both)), base)
 
 
