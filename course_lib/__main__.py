@@ -39,7 +39,8 @@ RPN_MODALITIES = {
 _RPN_VAL_FRACTION = 0.1
 for _m, _what in RPN_MODALITIES.items():
     DETECTORS[f"rpn_{_m}"] = (f"the oriented-anchor two-stage detector (Jiang et al. 2021) on {_what}, from "
-                              f"--checkpoint (default data/checkpoints/rpn_{_m}.pt, made by 'train rpn --modality {_m}')")
+                              f"--checkpoint (default data/checkpoints/rpn_{_m}.pt, made by "
+                              f"'train rpn --modality {_m}')")
 del _m, _what
 
 # What Ctrl-C prints, per command: how to go on.
@@ -95,14 +96,24 @@ _fraction = _number_in("a number strictly between 0 and 1", lambda v: 0.0 < v < 
 _smoothing = _number_in("a number in [0, 1)", lambda v: 0.0 <= v < 1.0)
 
 
-def _int_list(text: str) -> tuple[int, ...]:
-    try:
-        vals = tuple(int(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated integers such as 50,50, got {text!r}") from None
-    if not vals or min(vals) < 1:
-        raise argparse.ArgumentTypeError(f"expected positive integers, got {text!r}")
-    return vals
+def _comma_list(convert: Callable[[str], object], example: str, valid, expected: str):
+    """An argparse type: comma-separated values, each read by ``convert``, for which ``valid(values)`` holds.
+
+    Errors say 'expected comma-separated <example>' (a value ``convert`` refuses) or 'expected <expected>'.
+    """
+    def parse(text: str) -> tuple:
+        try:
+            vals = tuple(convert(v) for v in text.split(","))
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected comma-separated {example}, got {text!r}") from None
+        if not vals or not valid(vals):
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
+        return vals
+    return parse
+
+
+#: hidden-unit sizes such as 50,50
+_int_list = _comma_list(int, "integers such as 50,50", lambda v: min(v) >= 1, "positive integers")
 
 
 def _build_size(text: str) -> str | int:
@@ -174,7 +185,8 @@ def _make_detector(name: str, checkpoint, train_samples):
 
 
 def _load_rpn(modality: str, checkpoint):
-    """The two-stage detector of ``checkpoint`` (default data/checkpoints/rpn_<modality>.pt), checked to be that mode."""
+    """The two-stage detector in ``checkpoint`` (default data/checkpoints/rpn_<modality>.pt), checked to be of that
+    modality."""
     from course_lib.rpn import DEFAULT_CHECKPOINTS, TwoStageGraspDetector
 
     path = Path(checkpoint) if checkpoint else DEFAULT_CHECKPOINTS[modality]
@@ -184,7 +196,8 @@ def _load_rpn(modality: str, checkpoint):
     det = TwoStageGraspDetector.from_checkpoint(path)
     trained = det.info.get("modality", getattr(det, "modality", None))
     if trained != modality:
-        raise ValueError(f"--checkpoint: {path} holds a model of modality {trained}, not {modality}; use --model rpn_{trained}")
+        raise ValueError(f"--checkpoint: {path} holds a model of modality {trained}, not {modality}; "
+                         f"use --model rpn_{trained}")
     return det
 
 
@@ -232,15 +245,19 @@ def _train_lenz(args: argparse.Namespace, train, val):
         progress=not args.no_progress, log=(lambda msg: None) if args.no_progress else print)
 
 
+def _held_out_positions(args: argparse.Namespace, test) -> tuple[list[int], int]:
+    """The positions in ``test`` of the scenes with a positive grasp (the first --test-scenes), and how many had none."""
+    keep = [i for i in range(len(test)) if len(test[i]["grasps"])]
+    n_without = len(test) - len(keep)
+    return (keep if args.test_scenes is None else keep[: args.test_scenes]), n_without
+
+
 def _report_held_out(args: argparse.Namespace, det, test) -> None:
     """Score ``det`` on the test scenes with at least one positive grasp (none can be right on the others)."""
     from course_lib import datasets
     from course_lib.lenz.detector import evaluate_detector
 
-    keep = [i for i in range(len(test)) if len(test[i]["grasps"])]
-    n_without = len(test) - len(keep)
-    if args.test_scenes is not None:
-        keep = keep[: args.test_scenes]
+    keep, n_without = _held_out_positions(args, test)
     if not keep:
         return
     held = datasets.load(args.data, split=[test.indices[i] for i in keep])
@@ -288,7 +305,7 @@ def _rpn_scenes(args: argparse.Namespace) -> tuple[object, object, object, list[
     import numpy as np
 
     from course_lib import datasets
-    from course_lib.datasets import folders, splits
+    from course_lib.datasets import folders
 
     if args.data == "test":
         raise ValueError("--data test: the fresh-seed test set is kept for scoring (no training or validation set "
@@ -302,7 +319,8 @@ def _rpn_scenes(args: argparse.Namespace) -> tuple[object, object, object, list[
                              "split image-wise by --seed and --ratio")
         ds = datasets.load(args.data)
         parts = _rpn_split(len(ds), args.seed, args.ratio, args.val_fraction)
-        how = f"image-wise split, seed {args.seed}, {args.ratio:.0%} train, {args.val_fraction:.0%} of it for validation"
+        how = (f"image-wise split, seed {args.seed}, {args.ratio:.0%} train, {args.val_fraction:.0%} of it for "
+               "validation")
         record = {"data": str(args.data), "split": "image_wise", "seed": args.seed, "ratio": args.ratio,
                   "val_fraction": args.val_fraction}
         subset = lambda pos: datasets.load(args.data, split=[ds.indices[int(i)] for i in pos])  # noqa: E731
@@ -311,14 +329,7 @@ def _rpn_scenes(args: argparse.Namespace) -> tuple[object, object, object, list[
 
         _, ds = folders.open_folder(args.data, jacquard_depth=args.jacquard_depth)
         fold = 0 if args.fold is None else args.fold
-        if fold >= args.folds:
-            raise ValueError(f"--fold: {fold} is not one of the {args.folds} folds (0..{args.folds - 1})")
-        if args.fold_by == "object":
-            if not hasattr(ds, "object_ids"):
-                raise ValueError(f"--fold-by object: a {layout} folder has no object ids; use --fold-by image")
-            train, test = splits.object_wise(ds.object_ids(), folds=args.folds, seed=args.seed)[fold]
-        else:
-            train, test = splits.image_wise(len(ds), folds=args.folds, seed=args.seed)[fold]
+        train, test, _ = _folder_positions(argparse.Namespace(**{**vars(args), "fold": fold}), ds, layout)
         n_val = int(np.floor(args.val_fraction * len(train) + 0.5))
         if 0 < n_val < len(train):  # validation: a seeded share of the fold's train side
             order = np.random.default_rng([args.seed, 1]).permutation(train)
@@ -435,10 +446,7 @@ def _report_rpn_held_out(args: argparse.Namespace, det, test) -> None:
 
     from course_lib import metrics
 
-    keep = [i for i in range(len(test)) if len(test[i]["grasps"])]
-    n_without = len(test) - len(keep)
-    if args.test_scenes is not None:
-        keep = keep[: args.test_scenes]
+    keep, n_without = _held_out_positions(args, test)
     if not keep:
         print("no held-out scene with a positive grasp: nothing to report")
         return
@@ -682,12 +690,12 @@ def _evaluate_folder(args: argparse.Namespace, layout: str) -> int:
     if mine and args.fold is None:
         which = which.split(" (")[0]
     print(f"evaluating {args.model!r} on the {layout} folder {args.data}: {len(ds)} images; scoring {which}")
-    if mine and (args.fold, args.folds, args.fold_by, args.seed) != (
-            made.get("fold"), made.get("folds"), made.get("split", "").split("_")[0], made.get("seed")):
+    by = made.get("split", "").split("_")[0]  # 'image' or 'object'
+    if mine and (args.fold, args.folds, args.fold_by, args.seed) != (made.get("fold"), made.get("folds"), by,
+                                                                     made.get("seed")):
         print(f"note: the checkpoint was trained on the train side of fold {made['fold']} of {made['folds']} "
-              f"({made['split'].split('_')[0]}-wise, seed {made['seed']}) of this folder; pass --fold {made['fold']} "
-              f"--folds {made['folds']} --fold-by {made['split'].split('_')[0]} --seed {made['seed']} to score only its "
-              "held-out side")
+              f"({by}-wise, seed {made['seed']}) of this folder; pass --fold {made['fold']} --folds {made['folds']} "
+              f"--fold-by {by} --seed {made['seed']} to score only its held-out side")
     samples, n_without = _with_positives([to_model(int(i)) for i in chosen])
     if n_without:
         print(f"{n_without} images have no positive grasp and are left out")
@@ -802,15 +810,14 @@ def _add_train(sub) -> None:
     _add_train_rpn(models)
 
 
+_anchor_scales = _comma_list(int, "anchor scales such as 4,8,16,32",
+                             lambda v: all(1 <= x <= MAX_SCALE for x in v) and len(set(v)) == len(v),
+                             f"distinct anchor scales from 1 to {MAX_SCALE}")
+
+
 def _scales(text: str) -> tuple[int, ...]:
     """--scales: distinct positive anchor scales, comma-separated, returned ascending."""
-    try:
-        vals = tuple(int(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated anchor scales such as 4,8,16,32, got {text!r}") from None
-    if not all(1 <= v <= MAX_SCALE for v in vals) or len(set(vals)) != len(vals):
-        raise argparse.ArgumentTypeError(f"expected distinct anchor scales from 1 to {MAX_SCALE}, got {text!r}")
-    return tuple(sorted(vals))
+    return tuple(sorted(_anchor_scales(text)))
 
 
 def _device_name(text: str) -> str:
@@ -863,31 +870,32 @@ def _add_train_rpn(models) -> None:
         "no augmentation (default: flips, rotations, colour jitter and camera effects drawn per scene and epoch)"))
     q.add_argument("--device", type=_device_name, default="cpu", help=(
         "cpu (default), or cuda / cuda:N where torch sees a GPU; training never needs one"))
-    q.add_argument("--fold", type=_int_in(0, what="a fold number"), default=None, help=(
-        "folders: train on the train side of this fold (0-based) of --folds and report on its test side (default: 0)"))
-    q.add_argument("--folds", type=_int_in(2, what="a number of folds"), default=5,
-                   help="folders: the number of cross-validation folds (default: 5, the Cornell practice)")
-    q.add_argument("--fold-by", choices=["image", "object"], default="image", help=(
-        "folders: image-wise folds, or object-wise ones (no object on both sides; Cornell needs its z.txt, "
-        "Jacquard uses the model id; default: image)"))
-    q.add_argument("--jacquard-depth", choices=["perfect", "stereo"], default="perfect",
-                   help="Jacquard folders: the rendered (perfect) or the simulated stereo depth (default: perfect)")
-    q.add_argument("--depth-resize", choices=["masked", "nearest"], default="masked", help=(
-        "folders: how depth is resized: masked (average of the valid readings only) or nearest (default: masked)"))
+    _add_folder_options(q, "folders: train on the train side of this fold (0-based) of --folds and report on its "
+                           "test side (default: 0)")
     q.add_argument("--threads", type=_int_in(1, MAX_THREADS, "a number of threads"),
                    default=None, help="torch threads (default: torch's choice)")
     q.add_argument("--no-progress", action="store_true", help="no progress bars or notes")
     q.set_defaults(func=_cmd_train_rpn)
 
 
-def _iou_list(text: str) -> tuple[float, ...]:
-    try:
-        vals = tuple(float(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated thresholds such as 0.25,0.35, got {text!r}") from None
-    if not vals or not all(0.0 <= v < 1.0 for v in vals):
-        raise argparse.ArgumentTypeError(f"expected thresholds in [0, 1), got {text!r}")
-    return vals
+#: --iou: overlap thresholds such as 0.25,0.35
+_iou_list = _comma_list(float, "thresholds such as 0.25,0.35", lambda v: all(0.0 <= x < 1.0 for x in v),
+                        "thresholds in [0, 1)")
+
+
+def _add_folder_options(p, fold_help: str) -> None:
+    """The options of a Cornell, Jacquard or NeuroGrasp-layout --data folder (evaluate, train rpn)."""
+    p.add_argument("--fold", type=_int_in(0, what="a fold number"), default=None, help=fold_help)
+    p.add_argument("--folds", type=_int_in(2, what="a number of folds"), default=5,
+                   help="folders: the number of cross-validation folds (default: 5, the Cornell practice)")
+    p.add_argument("--fold-by", choices=["image", "object"], default="image", help=(
+        "folders: image-wise folds, or object-wise ones (no object on both sides; Cornell needs its z.txt, "
+        "Jacquard uses the model id; default: image)"))
+    p.add_argument("--jacquard-depth", choices=["perfect", "stereo"], default="perfect",
+                   help="Jacquard folders: the rendered (perfect) or the simulated stereo depth (default: perfect)")
+    p.add_argument("--depth-resize", choices=["masked", "nearest"], default="masked", help=(
+        "folders: how depth is resized: masked (average of the valid readings only, so missing 0s never blend) "
+        "or nearest (default: masked)"))
 
 
 def _add_evaluate(sub) -> None:
@@ -929,19 +937,8 @@ def _add_evaluate(sub) -> None:
         "(CI's set; building 200 scenes would dominate) or folders; on: always; off: never"))
     p.add_argument("--fresh-scenes", type=_int_in(1, what="a number of scenes"), default=None,
                    help="score only the first N fresh test scenes with a positive grasp (default: all)")
-    p.add_argument("--fold", type=_int_in(0, what="a fold number"), default=None, help=(
-        "folders: score the test side of this fold (0-based) of --folds, fitting baselines on the rest "
-        "(default: score every image; the detector was not trained on the folder)"))
-    p.add_argument("--folds", type=_int_in(2, what="a number of folds"), default=5,
-                   help="folders: the number of cross-validation folds (default: 5, the Cornell practice)")
-    p.add_argument("--fold-by", choices=["image", "object"], default="image", help=(
-        "folders: image-wise folds, or object-wise ones (no object on both sides; Cornell needs its z.txt, "
-        "Jacquard uses the model id)"))
-    p.add_argument("--jacquard-depth", choices=["perfect", "stereo"], default="perfect",
-                   help="Jacquard folders: the rendered (perfect) or the simulated stereo depth (default: perfect)")
-    p.add_argument("--depth-resize", choices=["masked", "nearest"], default="masked", help=(
-        "folders: how depth is resized: masked (average of the valid readings only, so missing 0s never blend) "
-        "or nearest (default: masked)"))
+    _add_folder_options(p, "folders: score the test side of this fold (0-based) of --folds, fitting baselines on "
+                           "the rest (default: score every image; the detector was not trained on the folder)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_evaluate)
 
