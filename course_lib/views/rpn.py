@@ -391,8 +391,11 @@ def pipeline_view(detector, sample: dict, stages: Mapping[str, np.ndarray] | Non
     map p3, each cell coloured by the length of its feature vector (blue
     short, red long); 2. the RPN: each cell coloured by its best anchor's
     grasp probability, over the image.  Bottom row: 3. the best proposal
-    after NMS, magnified, with the 7 x 7 bin centres rotated ROI align pools
-    it on (the first bin row in white: it runs along the opening); 4. the
+    after NMS (red and blue), magnified, inside the region the second stage
+    pools (white: ``detector.roi_regions``, the proposal with its sides
+    enlarged for context), with the ``roi_size`` x ``roi_size`` bin centres
+    of rotated ROI align on it (the first bin row in white: it runs along
+    the opening); 4. the
     second stage's best ``top_final`` grasps (red jaws, blue opening) over
     the ground truth.  The detector runs without gradients; its train/eval
     mode is restored.  Returns (H', W', 3) uint8.
@@ -424,12 +427,15 @@ def pipeline_view(detector, sample: dict, stages: Mapping[str, np.ndarray] | Non
            with_title(scores, "2. RPN: best anchor probability per cell")]
     if len(nms):
         best = nms[:1, :5]
-        side = int(math.ceil(max(float(np.hypot(best[0, 2], best[0, 3])) + 12.0, 32.0)))
+        region = np.asarray(detector.roi_regions(torch.as_tensor(best)), dtype=np.float64)
+        side = int(math.ceil(max(float(np.hypot(region[0, 2], region[0, 3])) + 8.0, 32.0)))
         crop, x0, y0 = _centred_crop(rgb, best[0, :2], side)
         z = max(1, min(hgt // side, wid // side, 8))
-        roi = viz.draw_grasps(zoom_image(crop, z), zoomed_grasps(best, x0, y0, z), jaw_color=PRED_JAW_COLOR,
+        roi = viz.draw_grasps(zoom_image(crop, z), zoomed_grasps(region, x0, y0, z), jaw_color=(255, 255, 255),
+                              opening_color=(255, 255, 255), thickness=1, labels=False)
+        roi = viz.draw_grasps(roi, zoomed_grasps(best, x0, y0, z), jaw_color=PRED_JAW_COLOR,
                               opening_color=PRED_OPENING_COLOR, thickness=2, labels=False)
-        pts = (roi_grid_points(best[0], detector.roi_size) - [x0, y0]) * z + (z - 1) / 2
+        pts = (roi_grid_points(region[0], detector.roi_size) - [x0, y0]) * z + (z - 1) / 2
         for i, row in enumerate(pts):
             for x, y in row:
                 cv2.circle(roi, (int(round(x)), int(round(y))), 2, (255, 255, 255) if i == 0 else (255, 220, 0), -1)
