@@ -25,8 +25,8 @@ image goes through it:
    cell (``course_lib.detection.anchors``: the paper's six angles, scales
    (4, 8, 16, 32) of a 1.5 px base).
 4. **Proposals** (:meth:`TwoStageGraspDetector.propose`): the deltas decoded
-   onto the anchors, the best ``pre_nms`` by RPN score, centres clipped to
-   the image and sides to [2 px, the image diagonal], rotated NMS at IoU
+   onto the anchors, the best ``pre_nms`` by RPN score, those centred off
+   the image dropped, sides clipped to [2 px, the image diagonal], rotated NMS at IoU
    ``rpn_nms_iou``, the best ``post_nms`` kept.
 5. **Rotated ROI align** (``course_lib.detection.roi_align``): each proposal
    cut out of ``p3`` as a 7 x 7 grid that turns with it (columns along the
@@ -105,7 +105,9 @@ DEFAULT_SETTINGS = {
     "rpn_nms_iou": 0.7,  # Faster R-CNN's
     "final_nms_iou": 0.3,  # on the refined rectangles (ours: distinct top-5 rows)
     "top_k": 100,  # rows predict returns at most
+    "score": "second_stage",  # the output score: the second stage's probability, or 'both' (ours: sqrt(p_rpn p_2nd))
 }
+_SCORES = ("second_stage", "both")
 
 #: Where the shipped checkpoints live (``data/checkpoints/rpn_<modality>.pt``).
 DEFAULT_CHECKPOINTS = {m: Path(__file__).resolve().parent.parent / "data" / "checkpoints" / f"rpn_{m}.pt"
@@ -380,7 +382,7 @@ class TwoStageGraspDetector(nn.Module):
     @torch.no_grad()
     def propose(self, logits: torch.Tensor, deltas: torch.Tensor, anchors: torch.Tensor, image_hw,
                 pre_nms: int, post_nms: int, keep_before_nms: bool = False):
-        """Step 4 for each image of a batch: decode, keep the best, clip, rotated NMS.
+        """Step 4 for each image of a batch: decode, keep the best, drop those centred off the image, rotated NMS.
 
         logits (B, N), deltas (B, N, 5), anchors (N, 5); image_hw (H, W).
         Returns a list of B ``(boxes (P, 5), scores (P,))`` (scores: RPN
@@ -394,8 +396,9 @@ class TwoStageGraspDetector(nn.Module):
             k = min(int(pre_nms), logits.shape[1])
             score, idx = logits[b].topk(k)
             boxes = decode(deltas[b, idx], anchors[idx])
-            boxes = torch.stack([boxes[:, 0].clamp(0, W - 1), boxes[:, 1].clamp(0, H - 1),
-                                 boxes[:, 2].clamp(2.0, diag), boxes[:, 3].clamp(2.0, diag), boxes[:, 4]], 1)
+            inside = (boxes[:, 0] >= 0) & (boxes[:, 0] < W) & (boxes[:, 1] >= 0) & (boxes[:, 1] < H)
+            boxes, score = boxes[inside], score[inside]  # a grasp centred off the image is no grasp
+            boxes = torch.cat([boxes[:, :2], boxes[:, 2:4].clamp(2.0, diag), boxes[:, 4:]], 1)
             prob = torch.sigmoid(score)
             keep = torch.as_tensor(rotated_nms(boxes, prob, self.settings["rpn_nms_iou"], max_output=int(post_nms)),
                                    dtype=torch.long, device=boxes.device)
@@ -452,6 +455,8 @@ class TwoStageGraspDetector(nn.Module):
             n = len(boxes)
             refined = decode(reg[start:start + n], boxes, weights=ROI_WEIGHTS)
             score = torch.sigmoid(cls[start:start + n])
+            if s["score"] == "both":  # ours: the geometric mean of the two stages' probabilities
+                score = torch.sqrt(score * prop[1])
             start += n
             keep = torch.as_tensor(rotated_nms(refined, score, s["final_nms_iou"], max_output=s["top_k"]),
                                    dtype=torch.long, device=refined.device)
@@ -675,7 +680,9 @@ def _check_settings(settings: dict | None) -> dict:
             raise ValueError(f"settings: unknown setting {k!r}; known: {sorted(DEFAULT_SETTINGS)}")
         out[k] = v
     for k, v in out.items():
-        if k.endswith("_iou"):
+        if k == "score":
+            check_choice(v, "settings['score']", _SCORES)
+        elif k.endswith("_iou"):
             out[k] = check_float(v, f"settings[{k!r}]", low=0.0, high=1.0)
         else:
             out[k] = check_int(v, f"settings[{k!r}]", low=1)

@@ -58,7 +58,7 @@ from course_lib.detection.matching import assign_targets
 from course_lib.detection.sampling import sample_labels
 from course_lib.rpn import MODALITIES, ROI_WEIGHTS, TwoStageGraspDetector, model_input
 
-__all__ = ["TRAIN_DEFAULTS", "DEFAULT_EPOCHS", "split_scenes", "lr_factor", "rpn_targets", "roi_targets",
+__all__ = ["TRAIN_DEFAULTS", "DEFAULT_CROPS", "default_epochs", "split_scenes", "lr_factor", "rpn_targets", "roi_targets",
            "detector_loss", "make_batches", "train_rpn",
            "evaluate_rpn", "predict_all"]
 
@@ -66,13 +66,26 @@ __all__ = ["TRAIN_DEFAULTS", "DEFAULT_EPOCHS", "split_scenes", "lr_factor", "rpn
 RPN_MATCH = {"pos_iou": 0.4, "neg_iou": 0.3, "angle_gate_deg": 15.0, "neg_angle_deg": 30.0, "best_per_gt": True}
 ROI_MATCH = {"pos_iou": 0.5, "neg_iou": 0.4, "angle_gate_deg": 15.0, "neg_angle_deg": 30.0, "best_per_gt": False}
 RPN_BATCH, RPN_POSITIVE_FRACTION = 256, 0.5
+RPN_HARD_NEGATIVES = 128  # the negatives the RPN scores highest, added to the sample (ours)
 ROI_BATCH, ROI_POSITIVE_FRACTION = 128, 0.25
 CROP_FOCUS = 0.8  # share of training crops centred near a grasp (ours)
 
 #: train_rpn's defaults: what the shipped checkpoints were trained with.
-TRAIN_DEFAULTS = {"crop": (128, 176), "batch_size": 8, "lr": 2e-3, "weight_decay": 1e-4, "grad_clip": 10.0}
-#: Epochs by modality (rgbd runs two streams, about twice the time per image).
-DEFAULT_EPOCHS = {"rgb": 10, "depth": 10, "rgd": 10, "rgbd": 6}
+TRAIN_DEFAULTS = {"crop": (132, 178), "batch_size": 4, "lr": 2e-3, "weight_decay": 1e-4, "grad_clip": 10.0}
+#: Training crops seen by default, by modality: about 23 minutes of one CPU core at the measured 0.06 s
+#: (one stream) and 0.083 s (rgbd's two) per crop; ``epochs=None`` is this over the number of scenes.
+DEFAULT_CROPS = {"rgb": 23000, "depth": 23000, "rgd": 23000, "rgbd": 17000}
+MAX_DEFAULT_EPOCHS = 60
+
+
+def default_epochs(modality: str, n_scenes: int) -> int:
+    """``train_rpn``'s epochs when none are given: ``DEFAULT_CROPS[modality] / n_scenes``, within [1, 60].
+
+    >>> default_epochs('rgb', 1000), default_epochs('rgbd', 1000), default_epochs('rgb', 32)
+    (23, 17, 60)
+    """
+    return int(np.clip(round(DEFAULT_CROPS[check_choice(modality, "modality", MODALITIES)] / max(1, n_scenes)), 1,
+                       MAX_DEFAULT_EPOCHS))
 
 
 # --------------------------------------------------------------------------
@@ -80,17 +93,28 @@ DEFAULT_EPOCHS = {"rgb": 10, "depth": 10, "rgd": 10, "rgbd": 6}
 # --------------------------------------------------------------------------
 
 
-def rpn_targets(anchors: torch.Tensor, gts: torch.Tensor, rng) -> tuple[torch.Tensor, torch.Tensor]:
+def rpn_targets(anchors: torch.Tensor, gts: torch.Tensor, rng, logits: torch.Tensor | None = None
+                ) -> tuple[torch.Tensor, torch.Tensor]:
     """RPN labels and offsets of one image.
 
     anchors (N, 5), gts (M, 5) image pixels / radians (M may be 0).  rng: a
-    numpy Generator for the sampling.  Returns (labels (N,) int64 in {1, 0,
-    -1}, 256 sampled at most half positive, the rest -1; target deltas
-    (N, 5), eq. (4)-(5), zero where not positive).
+    numpy Generator for the sampling.  logits: the image's current RPN
+    logits (N,), for the hard negatives.  Returns (labels (N,) int64 in {1,
+    0, -1}: 256 sampled at most half positive (Faster R-CNN's), plus the
+    ``RPN_HARD_NEGATIVES`` negatives the RPN now scores highest (ours,
+    online hard example mining: the top-1 grasp is the best of some 35 000
+    anchors, and a random 256 seldom holds the few that outscore the
+    grasps), the rest -1; target deltas (N, 5), eq. (4)-(5), zero where not
+    positive).
     """
     labels, matched, _ = assign_targets(anchors, gts, **RPN_MATCH)
     labels = torch.as_tensor(labels, device=anchors.device)
+    negative = labels == 0
     labels = sample_labels(labels, batch_size=RPN_BATCH, positive_fraction=RPN_POSITIVE_FRACTION, rng=rng)
+    if logits is not None and RPN_HARD_NEGATIVES:
+        hard = torch.where(negative, logits.detach(), torch.full_like(logits, -math.inf))
+        top = hard.topk(min(RPN_HARD_NEGATIVES, int(negative.sum()))).indices
+        labels[top] = 0
     targets = torch.zeros((len(anchors), 5), dtype=anchors.dtype, device=anchors.device)
     pos = torch.nonzero(labels == 1).flatten()
     if len(pos):
@@ -133,7 +157,7 @@ def detector_loss(model: TwoStageGraspDetector, batch) -> dict:
     maps, logits, deltas = model.run(images)
     anchors = model.anchors(maps["p3"].shape[-2:])
     rngs = [np.random.default_rng(int(v)) for v in seeds]
-    labels, targets = zip(*[rpn_targets(anchors, g, r) for g, r in zip(gts, rngs)])
+    labels, targets = zip(*[rpn_targets(anchors, g, r, lo) for g, r, lo in zip(gts, rngs, logits)])
     rpn = detection_loss(logits.reshape(-1), deltas.reshape(-1, 5), torch.cat(labels), torch.cat(targets))
     props = model.propose(logits.detach(), deltas.detach(), anchors, images.shape[-2:], s["pre_nms_train"],
                           s["post_nms_train"])
@@ -290,8 +314,8 @@ def train_rpn(samples, modality: str = "rgbd", *, val_samples=None, epochs: int 
     modality, scales, config, backbone: the detector's.  val_samples:
     optional held-out samples: their top-1 accuracy after every epoch goes
     into the history (``val['top1']``) and ``info['val_top1']``.
-    epochs, batch_size, lr: None picks ``TRAIN_DEFAULTS`` (epochs by modality:
-    ``DEFAULT_EPOCHS``).  AdamW (weight decay 1e-4), lr scaled by
+    epochs, batch_size, lr: None picks ``TRAIN_DEFAULTS`` (epochs:
+    :func:`default_epochs`, about 23 minutes on one core).  AdamW (weight decay 1e-4), lr scaled by
     :func:`lr_factor` per epoch, gradients clipped at norm 10.  seed: the
     network's initial weights, every epoch's order, augmentation and target
     sampling (``fit``'s ``(seed, epoch)`` generator); printed through ``log``.
@@ -300,6 +324,9 @@ def train_rpn(samples, modality: str = "rgbd", *, val_samples=None, epochs: int 
     None: ``TRAIN_DEFAULTS['crop']``, False: whole images).  The detector
     is fully convolutional and predicts on whole images; a crop around the
     objects costs a quarter of a whole image's step (ours, for CPU time).
+    The default (132, 178) leaves the same part-filled last row and column
+    of stride-8 cells as a 260 x 346 image (4 and 2 px), so the network
+    meets its image border in training as it does when it predicts.
     checkpoint: ``fit``'s training checkpoint (model, optimiser, history: for
     ``resume``; larger than the shipped file, which ``detector.save(path)``
     writes).  resume, overwrite: as ``fit``'s.  progress: tqdm bars.
@@ -316,7 +343,8 @@ def train_rpn(samples, modality: str = "rgbd", *, val_samples=None, epochs: int 
     naming the argument for bad input.
     """
     check_choice(modality, "modality", MODALITIES)
-    epochs = check_int(DEFAULT_EPOCHS[modality] if epochs is None else epochs, "epochs", low=1)
+    train = _preload(samples, "samples")
+    epochs = check_int(default_epochs(modality, len(train)) if epochs is None else epochs, "epochs", low=1)
     batch_size = check_int(TRAIN_DEFAULTS["batch_size"] if batch_size is None else batch_size, "batch_size", low=1)
     lr = check_float(TRAIN_DEFAULTS["lr"] if lr is None else lr, "lr", low=1e-12)
     seed = check_seed(seed)
@@ -324,7 +352,6 @@ def train_rpn(samples, modality: str = "rgbd", *, val_samples=None, epochs: int 
         raise ValueError(f"augment: expected True, False or a dict of augment() options, got {augment!r}")
     crop = _check_crop(TRAIN_DEFAULTS["crop"] if crop is None else crop)
     say = log or (lambda msg: None)
-    train = _preload(samples, "samples")
     val = _preload(val_samples, "val_samples") if val_samples is not None else None
     det = TwoStageGraspDetector(modality, config=config, backbone=backbone, scales=scales, seed=seed)
     try:

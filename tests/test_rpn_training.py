@@ -140,7 +140,8 @@ def test_tiny_overfit_reaches_high_top1(tiny):
     (nearly) all of them, where the untrained one is not."""
     four = [s for s in tiny if len(s["grasps"])][:4]
     untrained = evaluate_rpn(TwoStageGraspDetector("rgb"), four)["accuracy"]
-    det = train_rpn(four, "rgb", epochs=60, batch_size=4, lr=2e-3, augment=False, progress=False, log=None)
+    det = train_rpn(four, "rgb", epochs=40, batch_size=4, lr=2e-3, augment=False, crop=False, progress=False,
+                    log=None)
     r = evaluate_rpn(det, four)
     assert untrained <= 0.25
     assert r["accuracy"] >= 0.75, r["per_image"]
