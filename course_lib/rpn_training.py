@@ -66,6 +66,7 @@ __all__ = ["TRAIN_DEFAULTS", "DEFAULT_CROPS", "default_epochs", "split_scenes", 
 RPN_MATCH = {"pos_iou": 0.4, "neg_iou": 0.3, "angle_gate_deg": 15.0, "neg_angle_deg": 30.0, "best_per_gt": True}
 ROI_MATCH = {"pos_iou": 0.5, "neg_iou": 0.4, "angle_gate_deg": 15.0, "neg_angle_deg": 30.0, "best_per_gt": False}
 RPN_BATCH, RPN_POSITIVE_FRACTION = 256, 0.5
+RPN_REG_WEIGHT = 1.0  # lambda of eq. (1) for the RPN (the paper's 1)
 RPN_HARD_NEGATIVES = 128  # the negatives the RPN scores highest, added to the sample (ours)
 ROI_BATCH, ROI_POSITIVE_FRACTION = 128, 0.25
 CROP_FOCUS = 0.8  # share of training crops centred near a grasp (ours)
@@ -158,7 +159,8 @@ def detector_loss(model: TwoStageGraspDetector, batch) -> dict:
     anchors = model.anchors(maps["p3"].shape[-2:])
     rngs = [np.random.default_rng(int(v)) for v in seeds]
     labels, targets = zip(*[rpn_targets(anchors, g, r, lo) for g, r, lo in zip(gts, rngs, logits)])
-    rpn = detection_loss(logits.reshape(-1), deltas.reshape(-1, 5), torch.cat(labels), torch.cat(targets))
+    rpn = detection_loss(logits.reshape(-1), deltas.reshape(-1, 5), torch.cat(labels), torch.cat(targets),
+                         reg_weight=RPN_REG_WEIGHT)
     props = model.propose(logits.detach(), deltas.detach(), anchors, images.shape[-2:], s["pre_nms_train"],
                           s["post_nms_train"])
     rois, roi_labels, roi_tgts = [], [], []
