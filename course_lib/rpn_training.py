@@ -8,7 +8,7 @@ eq. (1)::
 (binary cross-entropy on the grasp score, smooth-L1 on the five offsets of
 eq. (4)-(5), only for positives; ``course_lib.detection.losses.detection_loss``
 holds the normalisation), once for the RPN and once for the second stage,
-summed with equal weights (lambda = 1).  The targets, per image:
+summed (lambda = 1 for the second stage; ``RPN_REG_WEIGHT`` = 0.25 for the RPN, ours).  The targets, per image:
 
 * **RPN** (:func:`rpn_targets`): ``assign_targets`` on the oriented anchors
   (positive: rotated IoU > 0.5 and angle within 15 deg of a ground truth,
@@ -66,7 +66,11 @@ __all__ = ["TRAIN_DEFAULTS", "DEFAULT_CROPS", "default_epochs", "split_scenes", 
 RPN_MATCH = {"pos_iou": 0.4, "neg_iou": 0.3, "angle_gate_deg": 15.0, "neg_angle_deg": 30.0, "best_per_gt": True}
 ROI_MATCH = {"pos_iou": 0.5, "neg_iou": 0.4, "angle_gate_deg": 15.0, "neg_angle_deg": 30.0, "best_per_gt": False}
 RPN_BATCH, RPN_POSITIVE_FRACTION = 256, 0.5
-RPN_REG_WEIGHT = 1.0  # lambda of eq. (1) for the RPN (the paper's 1)
+#: lambda of eq. (1) for the RPN (ours, 0.25; the paper writes 1): with the regression averaged per positive
+#: (``detection_loss``), Faster R-CNN's lambda = 10 over ~2400 anchor locations is about 0.1-0.3 per positive, and
+#: our along-the-object offsets are ambiguous (grasps repeat along an object), so at 1 their noise dominates the
+#: shared features and the RPN learns the angle slowly (held-out top-1 after 260 steps: 8 % at 1, 21 % at 0.25).
+RPN_REG_WEIGHT = 0.25
 RPN_HARD_NEGATIVES = 128  # the negatives the RPN scores highest, added to the sample (ours)
 ROI_BATCH, ROI_POSITIVE_FRACTION = 128, 0.25
 CROP_FOCUS = 0.8  # share of training crops centred near a grasp (ours)
