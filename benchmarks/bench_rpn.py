@@ -66,7 +66,7 @@ TARGET_FPS = 10.0
 PAPER_TOP1 = {"image-wise": 94.3, "object-wise": 90.6}  # Jiang et al. 2021's multimodal figures, on their data
 
 #: the reduced training budgets of (d) (and of a stand-in for a missing shipped checkpoint)
-BUDGET = {"quick": {"scenes": 8, "epochs": 1}, "full": {"scenes": 240, "epochs": 8}}
+BUDGET = {"quick": {"scenes": 8, "epochs": 1}, "full": {"scenes": 240, "epochs": 20}}
 #: scenes scored per set, and frames timed
 SIZES = {"quick": {"fresh": 6, "split": 6, "ablation": 6, "frames": 4, "lenz_frames": 2},
          "full": {"fresh": None, "split": None, "ablation": 100, "frames": 30, "lenz_frames": 10}}

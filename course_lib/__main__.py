@@ -855,7 +855,9 @@ def _add_train_rpn(models) -> None:
     q.add_argument("--ratio", type=_fraction, default=0.8, help="train share of the image-wise split (default: 0.8)")
     q.add_argument("--val-fraction", type=_fraction, default=_RPN_VAL_FRACTION, help=(
         f"share of the train side held out for validation (default: {_RPN_VAL_FRACTION})"))
-    q.add_argument("--epochs", type=positive, default=None, help="training epochs (default: train_rpn's)")
+    q.add_argument("--epochs", type=positive, default=None, help=(
+        "training epochs (default: train_rpn's, a fixed budget of training crops per modality divided by the number "
+        "of training scenes: rpn_training.default_epochs)"))
     q.add_argument("--batch-size", type=positive, default=None, help="scenes per batch (default: train_rpn's)")
     q.add_argument("--lr", type=_number_in("a positive learning rate", lambda v: 0.0 < v < float("inf")),
                    default=None, help="learning rate (default: train_rpn's)")
