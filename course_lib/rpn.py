@@ -30,7 +30,12 @@ image goes through it:
    ``rpn_nms_iou``, the best ``post_nms`` kept.
 5. **Rotated ROI align** (``course_lib.detection.roi_align``): each proposal
    cut out of ``p3`` as a 7 x 7 grid that turns with it (columns along the
-   opening, rows along the jaw).
+   opening, rows along the jaw).  Ours: the grid covers the rectangle with
+   its sides doubled (``ROI_CONTEXT``), and the same grid is also cut from
+   the backbone's stride-4 ``c2`` map and stacked on it, because a 12 x 8 px
+   rectangle spans one or two stride-8 cells: on ``p3`` alone a grasp, the
+   same rectangle turned by 30 deg and one twice as wide pool nearly the
+   same numbers.
 6. **Second stage** (:class:`BoxHead`): two fully connected layers, then a
    grasp logit and five deltas relative to the proposal (encoded with the
    Faster R-CNN-like weights ``ROI_WEIGHTS`` = (10, 10, 5, 5, 10): ours,
@@ -75,9 +80,9 @@ from course_lib.detection.nms import rotated_nms
 from course_lib.detection.roi_align import rotated_roi_align
 from course_lib.grasp import normalize_angle
 
-__all__ = ["MODALITIES", "CONFIGS", "BACKBONES", "DEFAULT_SETTINGS", "ROI_WEIGHTS", "ROI_CONTEXT", "STRIDE", "DEFAULT_CHECKPOINTS",
-           "depth_to_255", "model_input", "TwoStageGraspDetector", "RPNHead", "BoxHead", "best_per_object",
-           "oriented_anchors", "encode", "decode", "rotated_roi_align"]
+__all__ = ["MODALITIES", "CONFIGS", "BACKBONES", "DEFAULT_SETTINGS", "ROI_WEIGHTS", "ROI_CONTEXT", "STRIDE",
+           "DEFAULT_CHECKPOINTS", "depth_to_255", "model_input", "TwoStageGraspDetector", "RPNHead", "BoxHead",
+           "best_per_object", "oriented_anchors", "encode", "decode", "rotated_roi_align"]
 
 MODALITIES = ("rgb", "depth", "rgd", "rgbd")
 BACKBONES = ("resnet", "vgg16")
@@ -106,6 +111,7 @@ DEFAULT_SETTINGS = {
     "final_nms_iou": 0.3,  # on the refined rectangles (ours: distinct top-5 rows)
     "top_k": 100,  # rows predict returns at most
     "score": "second_stage",  # the output score: the second stage's probability, or 'both' (ours: sqrt(p_rpn p_2nd))
+    "refine_passes": 1,  # second-stage passes at prediction (ours: > 1 re-scores and re-refines its own output)
 }
 _SCORES = ("second_stage", "both")
 
@@ -448,16 +454,18 @@ class TwoStageGraspDetector(nn.Module):
         anchors = self.anchors(maps["p3"].shape[-2:])
         props = self.propose(logits, deltas, anchors, x.shape[-2:], s["pre_nms_test"], s["post_nms_test"],
                              keep_before_nms=keep_stages)
-        cls, reg = self.second_stage(maps, [p[0] for p in props])
-        out, start = [], 0
-        for prop in props:
-            boxes = prop[0]
-            n = len(boxes)
-            refined = decode(reg[start:start + n], boxes, weights=ROI_WEIGHTS)
-            score = torch.sigmoid(cls[start:start + n])
+        boxes = [p[0] for p in props]
+        scores = [torch.zeros(len(b), device=x.device) for b in boxes]
+        for _ in range(s["refine_passes"]):  # ours: more than one pass feeds the refined rectangles back
+            cls, reg = self.second_stage(maps, boxes)
+            sizes = [len(b) for b in boxes]
+            boxes = [decode(r, b, weights=ROI_WEIGHTS) for r, b in zip(reg.split(sizes), boxes)]
+            scores = [acc + torch.sigmoid(c) for acc, c in zip(scores, cls.split(sizes))]
+        out = []
+        for prop, refined, score in zip(props, boxes, scores):
+            score = score / s["refine_passes"]  # the mean probability over the passes
             if s["score"] == "both":  # ours: the geometric mean of the two stages' probabilities
                 score = torch.sqrt(score * prop[1])
-            start += n
             keep = torch.as_tensor(rotated_nms(refined, score, s["final_nms_iou"], max_output=s["top_k"]),
                                    dtype=torch.long, device=refined.device)
             final = torch.cat([refined[keep], score[keep, None]], 1)
@@ -538,9 +546,9 @@ class TwoStageGraspDetector(nn.Module):
 
         if isinstance(state, dict) and state.get("format") == "course_lib.train/1":  # train_rpn's training checkpoint
             extra = state.get("extra") if isinstance(state.get("extra"), dict) else {}
-            state = {"format": _FORMAT, "version": _VERSION, "arch": extra.get("arch"), "settings": extra.get("settings"),
-                     "info": {"epochs": state.get("epoch"), "training_checkpoint": True,
-                              "modality": extra.get("modality")}, "weights": state.get("model")}
+            info = {"epochs": state.get("epoch"), "training_checkpoint": True, "modality": extra.get("modality")}
+            state = {"format": _FORMAT, "version": _VERSION, "arch": extra.get("arch"),
+                     "settings": extra.get("settings"), "info": info, "weights": state.get("model")}
         if not isinstance(state, dict) or state.get("format") != _FORMAT:
             raise ValueError(f"{where}: not a TwoStageGraspDetector checkpoint (format {_FORMAT!r} expected)")
         if state.get("version") != _VERSION:

@@ -8,14 +8,19 @@ eq. (1)::
 (binary cross-entropy on the grasp score, smooth-L1 on the five offsets of
 eq. (4)-(5), only for positives; ``course_lib.detection.losses.detection_loss``
 holds the normalisation), once for the RPN and once for the second stage,
-summed (lambda = 1 for the second stage; ``RPN_REG_WEIGHT`` = 0.25 for the RPN, ours).  The targets, per image:
+summed: lambda = 1 for the second stage, ``RPN_REG_WEIGHT`` = 0.25 for the
+RPN (ours; see its comment).  The targets, per image:
 
 * **RPN** (:func:`rpn_targets`): ``assign_targets`` on the oriented anchors
-  (positive: rotated IoU > 0.5 and angle within 15 deg of a ground truth,
-  plus each ground truth's best anchors; negative: IoU < 0.3 or angle off
-  by 30 deg or more with every ground truth; ``course_lib.detection.matching``),
-  then ``sample_labels``: 256 anchors, at most half positive (Faster R-CNN's).
-  Offsets relative to the anchors, weights 1 (eq. (4)-(5) as printed).
+  (``RPN_MATCH``, ``course_lib.detection.matching``: positive at rotated
+  IoU > 0.4 with the angle within 15 deg of a ground truth, plus each
+  ground truth's best anchors; negative when no ground truth reaches IoU
+  0.3 within 30 deg; the issue's example is IoU > 0.5, we take 0.4 because
+  a 12 x 8 px grasp between two stride-8 anchor centres seldom reaches 0.5
+  with any anchor), then ``sample_labels``: 256 anchors, at most half
+  positive (Faster R-CNN's), plus the 128 negatives the RPN scores highest
+  (ours: online hard negatives).  Offsets relative to the anchors, weights 1
+  (eq. (4)-(5) as printed).
 * **Second stage** (:func:`roi_targets`): the RoIs are the RPN's proposals
   (``pre_nms_train``/``post_nms_train``, computed without gradient), plus
   the ground-truth rectangles (Faster R-CNN's habit, so the head sees
@@ -24,17 +29,21 @@ summed (lambda = 1 for the second stage; ``RPN_REG_WEIGHT`` = 0.25 for the RPN, 
   head learns the near misses the metric refuses.  A RoI is positive when
   its IoU with a ground truth is > 0.5 at an angle within 15 deg, negative
   when no ground truth reaches IoU 0.4 within 30 deg (the rest are ignored:
-  ours); 64 are sampled per image, up to a quarter positive (Faster R-CNN's).
-  Offsets relative to the RoIs with ``rpn.ROI_WEIGHTS`` (10, 10, 5, 5, 10).
+  ours); 128 are sampled per image, up to a quarter positive (Faster
+  R-CNN's fraction).  Offsets relative to the RoIs with ``rpn.ROI_WEIGHTS``
+  (10, 10, 5, 5, 10).
 
 :func:`train_rpn` runs this through ``course_lib.train.fit``: the samples
 are loaded once, and each epoch visits them in a seeded order, every one
 augmented (``course_lib.datasets.augment.augment``: flips, rotations, colour
 jitter, camera effects; the paper expands its data 8x offline, we draw a
-fresh version every epoch), in batches of ``batch_size``.  Adam, a linear
-warm-up over the first epoch's steps is not available per step in ``fit``,
-so the first epoch runs at a third of the rate; then a cosine decay to 5 %
-(ours).  :func:`evaluate_rpn` gives the rectangle-metric accuracy.
+fresh version every epoch) and cut to a 132 x 178 crop around the objects
+(ours, for CPU time: :func:`collate`), in batches of ``batch_size``.  AdamW;
+``fit`` sets the rate per epoch, so the first epoch runs at a third of it
+(a warm-up) and a cosine takes it down to 5 % by the last (ours,
+:func:`lr_factor`).  The default length is a budget of crops
+(:func:`default_epochs`).  :func:`evaluate_rpn` gives the rectangle-metric
+accuracy.
 
 >>> from course_lib.datasets import load
 >>> det = train_rpn([load('tiny')[i] for i in range(2)], 'rgb', epochs=1, batch_size=2, progress=False, log=None)
@@ -58,9 +67,9 @@ from course_lib.detection.matching import assign_targets
 from course_lib.detection.sampling import sample_labels
 from course_lib.rpn import MODALITIES, ROI_WEIGHTS, TwoStageGraspDetector, model_input
 
-__all__ = ["TRAIN_DEFAULTS", "DEFAULT_CROPS", "default_epochs", "split_scenes", "lr_factor", "rpn_targets", "roi_targets",
-           "detector_loss", "make_batches", "train_rpn",
-           "evaluate_rpn", "predict_all"]
+__all__ = ["TRAIN_DEFAULTS", "DEFAULT_CROPS", "default_epochs", "split_scenes", "lr_factor", "rpn_targets",
+           "roi_targets", "detector_loss", "make_batches", "collate", "crop_window", "train_rpn", "evaluate_rpn",
+           "predict_all"]
 
 #: The targets' numbers (see the module docstring).
 RPN_MATCH = {"pos_iou": 0.4, "neg_iou": 0.3, "angle_gate_deg": 15.0, "neg_angle_deg": 30.0, "best_per_gt": True}
@@ -389,7 +398,8 @@ def train_rpn(samples, modality: str = "rgbd", *, val_samples=None, epochs: int 
         history_out.update(h)
     det.info.update({
         "modality": modality, "seed": seed, "epochs": hist.epochs, "batch_size": batch_size, "lr": lr,
-        "augment": augment, "crop": list(crop) if crop else None, "data": data_name or "", "n_train": len(train), "seconds": round(seconds, 1),
+        "augment": augment, "crop": list(crop) if crop else None, "data": data_name or "", "n_train": len(train),
+        "seconds": round(seconds, 1),
         "seconds_per_image": round(sum(h["seconds"]) / max(1, hist.epochs * len(train)), 4),
         "cpu_seconds_per_image": round(cpu / max(1, (hist.epochs - start_epoch) * len(train)), 4),
         "input_shape": list(_input_shape(train)), "K": np.mean([np.asarray(s["K"], float) for s in train], 0).tolist(),

@@ -6,8 +6,8 @@ import torch
 
 from course_lib.datasets import load
 from course_lib.rpn import ROI_WEIGHTS, TwoStageGraspDetector
-from course_lib.rpn_training import (ROI_BATCH, RPN_BATCH, RPN_REG_WEIGHT, collate, detector_loss, evaluate_rpn, lr_factor,
-                                     make_batches, roi_targets, rpn_targets, split_scenes, train_rpn)
+from course_lib.rpn_training import (ROI_BATCH, RPN_BATCH, RPN_REG_WEIGHT, collate, detector_loss, evaluate_rpn,
+                                     lr_factor, make_batches, roi_targets, rpn_targets, split_scenes, train_rpn)
 
 
 @pytest.fixture(scope="module")
