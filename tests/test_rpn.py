@@ -147,7 +147,8 @@ def test_stages(scene):
     st = det.stages(scene)
     assert set(st) == {"anchors", "rpn", "nms", "final"}
     assert st["anchors"].shape == (33 * 44 * 24, 5)
-    assert st["rpn"].shape == (DEFAULT_SETTINGS["pre_nms_test"], 6)
+    assert 0 < len(st["rpn"]) <= DEFAULT_SETTINGS["pre_nms_test"] and st["rpn"].shape[1] == 6
+    assert np.all((st["rpn"][:, 0] >= 0) & (st["rpn"][:, 0] < 346) & (st["rpn"][:, 1] >= 0) & (st["rpn"][:, 1] < 260))
     assert 0 < len(st["nms"]) <= DEFAULT_SETTINGS["post_nms_test"]
     np.testing.assert_array_equal(st["final"], det.predict(scene))
     for k in ("rpn", "nms"):

@@ -146,3 +146,15 @@ def test_tiny_overfit_reaches_high_top1(tiny):
     assert untrained <= 0.25
     assert r["accuracy"] >= 0.75, r["per_image"]
     assert det.info["history"]["loss"][-1] < 0.7 * det.info["history"]["loss"][0]
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU (training never does; --device cuda is optional)")
+def test_train_and_predict_on_cuda(tiny, tmp_path):
+    det = train_rpn(tiny[:2], "rgbd", epochs=1, batch_size=2, device="cuda", progress=False, log=None)
+    assert det.device.type == "cuda"
+    p = det.predict(tiny[0])
+    assert p.shape[1] == 6 and np.all(np.diff(p[:, 5]) <= 0)
+    back = TwoStageGraspDetector.from_checkpoint(det.save(tmp_path / "gpu.pt"))  # loads on the CPU
+    for (k, a), b in zip(det.state_dict().items(), back.state_dict().values()):
+        assert torch.equal(a.cpu(), b), k
+    assert back.predict(tiny[0]).shape[1] == 6
