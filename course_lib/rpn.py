@@ -401,7 +401,7 @@ class TwoStageGraspDetector(nn.Module):
         for b in range(logits.shape[0]):
             k = min(int(pre_nms), logits.shape[1])
             score, idx = logits[b].topk(k)
-            boxes = decode(deltas[b, idx], anchors[idx])
+            boxes = decode(deltas[b, idx], anchors[idx])  # eq. (4)-(5) inverted: x = x_a + v_x w_a, ...
             inside = (boxes[:, 0] >= 0) & (boxes[:, 0] < W) & (boxes[:, 1] >= 0) & (boxes[:, 1] < H)
             boxes, score = boxes[inside], score[inside]  # a grasp centred off the image is no grasp
             boxes = torch.cat([boxes[:, :2], boxes[:, 2:4].clamp(2.0, diag), boxes[:, 4:]], 1)
@@ -459,6 +459,7 @@ class TwoStageGraspDetector(nn.Module):
         for _ in range(s["refine_passes"]):  # ours: more than one pass feeds the refined rectangles back
             cls, reg = self.second_stage(maps, boxes)
             sizes = [len(b) for b in boxes]
+            # eq. (4)-(5) again, relative to the proposals, with the second stage's weights
             boxes = [decode(r, b, weights=ROI_WEIGHTS) for r, b in zip(reg.split(sizes), boxes)]
             scores = [acc + torch.sigmoid(c) for acc, c in zip(scores, cls.split(sizes))]
         out = []

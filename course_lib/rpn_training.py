@@ -133,7 +133,7 @@ def rpn_targets(anchors: torch.Tensor, gts: torch.Tensor, rng, logits: torch.Ten
     pos = torch.nonzero(labels == 1).flatten()
     if len(pos):
         m = torch.as_tensor(matched, device=anchors.device)[pos]
-        targets[pos] = encode(gts[m], anchors[pos])
+        targets[pos] = encode(gts[m], anchors[pos])  # eq. (4)-(5): v_x = (x - x_a) / w_a, ..., v_theta wrapped
     return labels, targets
 
 
@@ -154,7 +154,7 @@ def roi_targets(rois: torch.Tensor, gts: torch.Tensor, rng) -> tuple[torch.Tenso
     pos = torch.nonzero(labels == 1).flatten()
     if len(pos):
         m = torch.as_tensor(matched, device=rois.device)[keep][pos]
-        targets[pos] = encode(gts[m], rois[pos], weights=ROI_WEIGHTS)
+        targets[pos] = encode(gts[m], rois[pos], weights=ROI_WEIGHTS)  # eq. (4)-(5) on the RoIs, weighted
     return rois, labels, targets
 
 
@@ -172,6 +172,7 @@ def detector_loss(model: TwoStageGraspDetector, batch) -> dict:
     anchors = model.anchors(maps["p3"].shape[-2:])
     rngs = [np.random.default_rng(int(v)) for v in seeds]
     labels, targets = zip(*[rpn_targets(anchors, g, r, lo) for g, r, lo in zip(gts, rngs, logits)])
+    # eq. (1) for the RPN: BCE over the sampled anchors + lambda * smooth L1 over the positives
     rpn = detection_loss(logits.reshape(-1), deltas.reshape(-1, 5), torch.cat(labels), torch.cat(targets),
                          reg_weight=RPN_REG_WEIGHT)
     props = model.propose(logits.detach(), deltas.detach(), anchors, images.shape[-2:], s["pre_nms_train"],
@@ -183,7 +184,7 @@ def detector_loss(model: TwoStageGraspDetector, batch) -> dict:
         ro, la, tg = roi_targets(cand, g, r)
         rois.append(ro), roi_labels.append(la), roi_tgts.append(tg)
     cls, reg = model.second_stage(maps, rois)
-    roi = detection_loss(cls, reg, torch.cat(roi_labels), torch.cat(roi_tgts))
+    roi = detection_loss(cls, reg, torch.cat(roi_labels), torch.cat(roi_tgts))  # eq. (1) for the second stage
     return {"loss": rpn["total"] + roi["total"], "rpn_cls": rpn["cls"], "rpn_reg": rpn["reg"], "roi_cls": roi["cls"],
             "roi_reg": roi["reg"]}
 
