@@ -390,7 +390,8 @@ def pipeline_view(detector, sample: dict, stages: Mapping[str, np.ndarray] | Non
     row: the input (:func:`input_view`); 1. the backbone's stride-8 feature
     map p3, each cell coloured by the length of its feature vector (blue
     short, red long); 2. the RPN: each cell coloured by its best anchor's
-    grasp probability, over the image.  Bottom row: 3. the best proposal
+    grasp probability, over the image (blue 0, red the image's highest,
+    given in the title).  Bottom row: 3. the best proposal
     after NMS (red and blue), magnified, inside the region the second stage
     pools (white: ``detector.roi_regions``, the proposal with its sides
     enlarged for context), with the ``roi_size`` x ``roi_size`` bin centres
@@ -419,12 +420,13 @@ def pipeline_view(detector, sample: dict, stages: Mapping[str, np.ndarray] | Non
     hf, wf = feat.shape
     prob = torch.sigmoid(logits[0].float()).reshape(hf, wf, -1).amax(-1).cpu().numpy()
     features = _heat(feat, (hgt, wid), STRIDE, float(feat.min()), float(max(feat.max(), feat.min() + 1e-6)))
-    scores = cv2.addWeighted(_heat(prob, (hgt, wid), STRIDE, 0.0, 1.0), 0.6, rgb, 0.4, 0.0)
+    top_prob = float(max(prob.max(), 1e-6))
+    scores = cv2.addWeighted(_heat(prob, (hgt, wid), STRIDE, 0.0, top_prob), 0.6, rgb, 0.4, 0.0)
     nms = as_grasps(stages["nms"], "stages['nms']", width=6)
     final = as_grasps(stages["final"], "stages['final']", width=6)
     top = [with_title(input_view(sample, detector.modality), f"input ({detector.modality})"),
            with_title(features, f"1. backbone: p3, {hf} x {wf} x {p3.shape[1]}"),
-           with_title(scores, "2. RPN: best anchor probability per cell")]
+           with_title(scores, f"2. RPN: best anchor probability per cell, 0 to {top_prob:.2f}")]
     if len(nms):
         best = nms[:1, :5]
         region = np.asarray(detector.roi_regions(torch.as_tensor(best)), dtype=np.float64)
@@ -561,7 +563,7 @@ def best_per_object_view(sample: dict, predictions, chosen, threshold: float = 0
     rows.  threshold: the probability the left panel keeps (the paper's
     0.7).  Left: the predictions above it, coloured by score (blue 0, red
     1); right: the chosen rectangles over the ground truth, the best of
-    them (the top-1 grasp) thicker.  Returns (H', W', 3) uint8.
+    them thicker.  Returns (H', W', 3) uint8.
     """
     if not isinstance(sample, dict) or "rgb" not in sample:
         raise ValueError("sample: expected a sample dict with 'rgb'")
@@ -574,8 +576,9 @@ def best_per_object_view(sample: dict, predictions, chosen, threshold: float = 0
     g = as_grasps(sample.get("grasps", np.zeros((0, 5))), "sample['grasps']")[:, :5]
     above = p[p[:, 5] > threshold]
     left = draw_by_score(rgb, above[:, :5], above[:, 5], 0.0, 1.0)
-    right = viz.draw_grasps(rgb, c[1:, :5], jaw_color=PRED_JAW_COLOR, opening_color=PRED_OPENING_COLOR, thickness=1,
-                            labels=False)
-    right = draw_comparison(right, c[:1, :5], g)
+    right = draw_comparison(rgb, np.zeros((0, 5)), g)
+    for rows, thickness in ((c[1:], 1), (c[:1], 2)):  # the top-1 last, on top
+        right = viz.draw_grasps(right, rows[:, :5], jaw_color=PRED_JAW_COLOR, opening_color=PRED_OPENING_COLOR,
+                                thickness=thickness, labels=False)
     return viz.side_by_side(with_title(left, f"{len(above)} of {len(p)} above {threshold:g}"),
                             with_title(right, f"best per object: {len(c)}"), pad=6)
