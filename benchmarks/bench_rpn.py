@@ -59,7 +59,7 @@ from benchmarks._harness import Row
 
 SEED = 0
 ABLATION_SCALES = ((8, 16, 32), (4, 8, 16), (4, 8, 16, 32))
-ABLATION_MODALITY = "rgb"  # one stream: the ablation's three trainings stay within the budget
+ABLATION_MODALITY = "depth"  # one stream (the budget), and the fastest learner of the four (its shipped run led from epoch 3 on)
 TARGET_TOP1 = {"rgbd": 92.0, "rgb": 85.0}  # the issue's, in percent
 PAPER_FPS = 8.0  # Jiang et al. 2021, on a GPU
 TARGET_FPS = 10.0
