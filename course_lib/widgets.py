@@ -8,7 +8,7 @@ tested by setting a control's ``.value`` and reading ``.image.value`` (PNG
 bytes) or ``.report.value`` (HTML); the numbers behind a report come from
 the library through a property (``MetricExplorer.prediction``,
 ``DVSExplorer.events``, ``RansacExplorer.fit``, ...), never by parsing the HTML.
-The module is over 500 lines because it holds the six explorers, each a
+The module is over 500 lines because it holds the seven explorers, each a
 control panel with its docstring and nothing else.
 """
 

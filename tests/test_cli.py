@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from course_lib.__main__ import main
+from cli_helpers import table_row
 
 
 def test_data_builds_then_refuses_to_overwrite(tmp_path, capsys):
@@ -91,6 +92,23 @@ BAD_ARGUMENTS = [
     (["evaluate", "--top-k", "0"], "--top-k"),
     (["evaluate", "--model", "nope"], "--model"),
     (["evaluate", "--seed", "x"], "--seed"),
+    # train rpn and evaluate --model rpn_* (issue 11)
+    (["train", "rpn", "--modality", "rgbdd"], "--modality"),
+    (["train", "rpn", "--modality", "RGB"], "--modality"),
+    (["train", "rpn", "--scales", "4,x"], "--scales"),
+    (["train", "rpn", "--scales", "0,8"], "--scales"),
+    (["train", "rpn", "--scales", "8,8,16"], "--scales"),
+    (["train", "rpn", "--scales", "4,1000"], "--scales"),
+    (["train", "rpn", "--scales", ""], "--scales"),
+    (["train", "rpn", "--epochs", "0"], "--epochs"),
+    (["train", "rpn", "--batch-size", "-1"], "--batch-size"),
+    (["train", "rpn", "--lr", "0"], "--lr"),
+    (["train", "rpn", "--lr", "nan"], "--lr"),
+    (["train", "rpn", "--ratio", "1"], "--ratio"),
+    (["train", "rpn", "--device", "gpu"], "--device"),
+    (["train", "rpn", "--threads", "0"], "--threads"),
+    (["train", "rpn", "--fold-by", "scene"], "--fold-by"),
+    (["evaluate", "--model", "rpn_rgbx"], "--model"),
 ]
 
 
@@ -224,22 +242,13 @@ def test_evaluate_lenz_without_a_checkpoint_names_the_path(tmp_path, capsys):
 # --------------------------------------------------------------------------- issue 10: evaluate's new reports
 
 
-def _table_row(out: str, where: str, model: str) -> list[float]:
-    """The accuracies of the summary table's row for (set, model)."""
-    for line in out.splitlines():
-        parts = line.split()
-        if line.strip().startswith(where) and model in parts:
-            return [float(v) for v in parts[parts.index(model) + 2:]]
-    raise AssertionError(f"no row {where!r} / {model!r} in:\n{out}")
-
-
 def test_evaluate_prints_top1_at_iou_025_and_035_with_mask_pca_beside(capsys):
     """The summary table has the two thresholds outside checks use, for the model and the mask_pca rule."""
     assert main(["evaluate", "--data", "tiny", "--no-progress"]) == 0
     out = capsys.readouterr().out
     assert re.search(r"scenes\s+IoU > 0\.25\s+IoU > 0\.35", out)
-    centre = _table_row(out, "test split (split seed 0, set seed 0)", "mask_centre")
-    pca = _table_row(out, "test split (split seed 0, set seed 0)", "mask_pca")
+    centre = table_row(out, "test split (split seed 0, set seed 0)", "mask_centre")
+    pca = table_row(out, "test split (split seed 0, set seed 0)", "mask_pca")
     assert len(centre) == len(pca) == 2 and all(0 <= v <= 1 for v in centre + pca)
     assert centre[1] <= centre[0] and pca[1] <= pca[0]  # a stricter IoU never scores more
     assert main(["evaluate", "--data", "tiny", "--baseline", "none", "--iou", "0.3", "--no-progress"]) == 0
@@ -251,7 +260,7 @@ def test_evaluate_mask_pca_model(capsys):
     assert main(["evaluate", "--data", "tiny", "--model", "mask_pca", "--split", "all", "--no-progress"]) == 0
     out = capsys.readouterr().out
     assert "evaluating 'mask_pca'" in out and re.search(r"top-1 accuracy \(jaccard\): [0-9.]+", out)
-    assert len(_table_row(out, "all split (split seed 0", "mask_pca")) == 2
+    assert len(table_row(out, "all split (split seed 0", "mask_pca")) == 2
 
 
 def test_evaluate_reports_the_fresh_test_set_beside_the_split(monkeypatch, capsys):
@@ -271,9 +280,9 @@ def test_evaluate_reports_the_fresh_test_set_beside_the_split(monkeypatch, capsy
     assert calls == [("test", False)]
     assert "fresh-seed test set" in out and "5 scenes with a positive grasp scored" in out
     assert "test split (split seed 0, set seed 0)" in out  # the split seed and the set's build seed
-    row = _table_row(out, "fresh test set (set seed 0)", "mask_centre")
+    row = table_row(out, "fresh test set (set seed 0)", "mask_centre")
     assert len(row) == 2
-    assert len(_table_row(out, "fresh test set (set seed 0)", "mask_pca")) == 2
+    assert len(table_row(out, "fresh test set (set seed 0)", "mask_pca")) == 2
     calls.clear()
     assert main(["evaluate", "--data", "tiny", "--no-progress"]) == 0  # auto: not for tiny
     assert calls == [] and "fresh" not in capsys.readouterr().out
@@ -293,8 +302,8 @@ def test_evaluate_on_a_jacquard_folder(tmp_path, capsys):
     assert "box (x0, y0, w, h) = (0, 32, 256, 192) of 256 x 256" in out
     assert "resized to 260 x 346 (synthetic_default geometry" in out
     assert "K: jacquard_assumed_60deg" in out
-    assert _table_row(out, "jacquard", "mask_pca") == [1.0, 1.0]
-    assert len(_table_row(out, "jacquard", "mask_centre")) == 2
+    assert table_row(out, "jacquard", "mask_pca") == [1.0, 1.0]
+    assert len(table_row(out, "jacquard", "mask_centre")) == 2
     assert main(["evaluate", "--data", str(tmp_path), "--jacquard-depth", "stereo", "--fold", "1", "--folds", "2",
                  "--fold-by", "object", "--no-progress"]) == 0
     out = capsys.readouterr().out
@@ -309,7 +318,7 @@ def test_evaluate_lenz_on_a_jacquard_folder(tmp_path, capsys):
     assert main(["evaluate", "--data", str(tmp_path), "--model", "lenz", "--no-progress"]) == 0
     out = capsys.readouterr().out
     assert "box (x0, y0, w, h) = (0, 127, 1024, 769) of 1024 x 1024" in out
-    assert len(_table_row(out, "jacquard", "lenz")) == 2 and len(_table_row(out, "jacquard", "mask_pca")) == 2
+    assert len(table_row(out, "jacquard", "lenz")) == 2 and len(table_row(out, "jacquard", "mask_pca")) == 2
 
 
 def test_evaluate_on_a_cornell_folder_with_its_folds(tmp_path, capsys):
@@ -323,7 +332,7 @@ def test_evaluate_on_a_cornell_folder_with_its_folds(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "cornell folder" in out and "fold 0 of 3 (object-wise, seed 0): 2 test images" in out
     assert "K: pointcloud_fit (fx 70.0, fy 70.0, cx 31.5, cy 23.5)" in out and "depth from pointcloud" in out
-    assert len(_table_row(out, "cornell", "mask_pca")) == 2
+    assert len(table_row(out, "cornell", "mask_pca")) == 2
     assert main(["evaluate", "--data", str(tmp_path), "--fold", "2", "--folds", "3", "--no-progress"]) == 0
     assert "fold 2 of 3 (image-wise, seed 0): 2 test images" in capsys.readouterr().out
 

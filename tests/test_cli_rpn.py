@@ -11,6 +11,7 @@ import sys
 import pytest
 
 from course_lib.__main__ import DETECTORS, RESUME_HINT, RPN_MODALITIES, main
+from cli_helpers import table_row
 
 # The cheapest run that still goes through every stage: 2 training scenes, 1 validation and 2 held-out scenes,
 # one epoch, one thread.
@@ -22,15 +23,6 @@ def _with(argv: list[str], flag: str, value: str) -> list[str]:
     """``argv`` with ``flag``'s value replaced."""
     i = argv.index(flag)
     return argv[: i + 1] + [value] + argv[i + 2:]
-
-
-def _table_row(out: str, where: str, model: str) -> list[float]:
-    """The accuracies of evaluate's summary row for (set, model)."""
-    for line in out.splitlines():
-        parts = line.split()
-        if line.strip().startswith(where) and model in parts:
-            return [float(v) for v in parts[parts.index(model) + 2:]]
-    raise AssertionError(f"no row {where!r} / {model!r} in:\n{out}")
 
 
 # --------------------------------------------------------------------------- help and argument checks
@@ -59,34 +51,6 @@ def test_the_cli_knows_the_detectors_modalities():
 
     assert tuple(RPN_MODALITIES) == tuple(rpn.MODALITIES)
     assert {f"rpn_{m}" for m in rpn.MODALITIES} <= set(DETECTORS)
-
-
-BAD_ARGUMENTS = [
-    (["train", "rpn", "--modality", "rgbdd"], "--modality"),
-    (["train", "rpn", "--modality", "RGB"], "--modality"),
-    (["train", "rpn", "--scales", "4,x"], "--scales"),
-    (["train", "rpn", "--scales", "0,8"], "--scales"),
-    (["train", "rpn", "--scales", "8,8,16"], "--scales"),
-    (["train", "rpn", "--scales", "4,1000"], "--scales"),
-    (["train", "rpn", "--scales", ""], "--scales"),
-    (["train", "rpn", "--epochs", "0"], "--epochs"),
-    (["train", "rpn", "--batch-size", "-1"], "--batch-size"),
-    (["train", "rpn", "--lr", "0"], "--lr"),
-    (["train", "rpn", "--lr", "nan"], "--lr"),
-    (["train", "rpn", "--ratio", "1"], "--ratio"),
-    (["train", "rpn", "--device", "gpu"], "--device"),
-    (["train", "rpn", "--threads", "0"], "--threads"),
-    (["train", "rpn", "--fold-by", "scene"], "--fold-by"),
-    (["evaluate", "--model", "rpn_rgbx"], "--model"),
-]
-
-
-@pytest.mark.parametrize("argv, flag", BAD_ARGUMENTS)
-def test_bad_arguments_fail_at_once_in_one_line_naming_the_flag(argv, flag, capsys):
-    assert main(argv) == 2
-    out, err = capsys.readouterr()
-    assert out == ""
-    assert err.startswith("error: ") and err.count("\n") == 1 and flag in err, err
 
 
 def test_scales_are_read_ascending(monkeypatch, tmp_path):
@@ -206,9 +170,9 @@ def test_train_rpn_writes_a_checkpoint_that_evaluate_reads_and_resumes(tmp_path,
     n_scored = sum(len(datasets.load("tiny")[int(i)]["grasps"]) > 0 for i in parts["test"])
     assert f"{len(parts['test'])} images, test split of 32 (image-wise, as train rpn splits" in printed
     assert "note:" not in printed and "top-5 accuracy (jaccard)" in printed
-    row = _table_row(printed, "test split (split seed 3", "rpn_rgb")
+    row = table_row(printed, "test split (split seed 3", "rpn_rgb")
     assert len(row) == 2 and row[1] <= row[0]
-    assert len(_table_row(printed, "test split (split seed 3", "mask_pca")) == 2
+    assert len(table_row(printed, "test split (split seed 3", "mask_pca")) == 2
     assert re.search(rf"rpn_rgb\s+{n_scored}\s", printed)
     # ... and says so when the split seed differs from the one it was trained on
     assert main(["evaluate", "--data", "tiny", "--model", "rpn_rgb", "--checkpoint", str(out), "--no-progress"]) == 0
@@ -271,7 +235,7 @@ def test_train_rpn_on_a_cornell_folder_fold(tmp_path, capsys):
     printed = capsys.readouterr().out
     assert "note: the checkpoint was trained on the train side of fold 1 of 3" in printed
     assert "--fold 1 --folds 3 --fold-by object" in printed
-    assert len(_table_row(printed, "cornell", "rpn_depth")) == 2
+    assert len(table_row(printed, "cornell", "rpn_depth")) == 2
     assert main(["evaluate", "--data", str(tmp_path / "cornell"), "--model", "rpn_depth", "--checkpoint", str(out),
                  "--fold", "1", "--folds", "3", "--fold-by", "object", "--no-progress"]) == 0
     printed = capsys.readouterr().out
