@@ -10,7 +10,8 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from course_lib.detection.coding import as_box_tensor, decode, encode, wrap_angle
+from course_lib.detection.coding import (ANGLE_CODINGS, ANGLE_DIMS, as_box_tensor, decode, decode_angle, encode,
+                                         encode_angle, wrap_angle)
 from course_lib.grasp import normalize_angle
 
 SOME = settings(max_examples=150, deadline=None)
@@ -162,7 +163,9 @@ def test_decode_bad_input_names_the_argument():
     with pytest.raises(ValueError, match="^weights"):
         encode(a, a, weights=(1, 1, 1))
     with pytest.raises(ValueError, match="^angle"):
-        decode(np.ones((2, 5)), a, angle="euler2")  # issue 12's codings are not here yet
+        decode(np.ones((2, 5)), a, angle="euler3")
+    with pytest.raises(ValueError, match=r"^deltas: expected shape \(N, 6\)"):
+        decode(np.ones((2, 5)), a, angle="euler2")  # an Euler coding regresses two angle terms
     with pytest.raises(ValueError, match="^max_log"):
         decode(np.ones((2, 5)), a, max_log=float("nan"))
 
@@ -185,3 +188,65 @@ def test_round_trip_in_float32(rows):
     t = back[:, 4].numpy()
     assert np.all((t >= np.float32(-HALF)) & (t < np.float32(HALF)))
     assert np.all(same_angle(t, g[:, 4].numpy()) < 1e-5)
+
+
+# --------------------------------------------------------------------------- the Euler angle codings (RetinaNet's ERRN)
+
+_ANGLES = st.floats(-math.pi / 2, math.pi / 2, exclude_max=True, allow_nan=False)
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.lists(_ANGLES, min_size=1, max_size=20), st.sampled_from(ANGLE_CODINGS))
+def test_angle_coding_round_trip(thetas, coding):
+    """decode_angle(encode_angle(theta)) == theta for every coding, theta in the grasp period."""
+    t = torch.tensor(thetas, dtype=torch.float64)
+    back = decode_angle(encode_angle(t, coding), coding)
+    d = torch.remainder(back - t + math.pi / 2, math.pi) - math.pi / 2  # the difference modulo pi
+    assert d.abs().max() < 1e-9
+    assert encode_angle(t, coding).shape == (len(thetas), ANGLE_DIMS[coding])
+
+
+@settings(max_examples=60, deadline=None)
+@given(_ANGLES, st.floats(0.05, 20.0))
+def test_atan2_decoding_ignores_the_vector_length(theta, scale):
+    """A head's (t_Im, t_Re) need not lie on the unit circle: only its direction is read."""
+    for coding in ("euler", "euler2"):
+        t = encode_angle(torch.tensor([theta], dtype=torch.float64), coding)
+        assert torch.allclose(decode_angle(t * scale, coding), decode_angle(t, coding), atol=1e-9)
+
+
+def test_euler2_is_continuous_across_the_wrap_and_euler_is_not():
+    """89 and -89 deg are nearly the same grasp: their euler2 targets are 4 deg of the circle apart, euler's 178."""
+    t = torch.tensor([math.radians(89.0), math.radians(-89.0)], dtype=torch.float64)
+    e2, e1 = encode_angle(t, "euler2"), encode_angle(t, "euler")
+    # chord lengths: 2 sin(half the angle between the points)
+    assert torch.dist(e2[0], e2[1]) == pytest.approx(2 * math.sin(math.radians(2.0)), abs=1e-12)
+    assert torch.dist(e1[0], e1[1]) == pytest.approx(2 * math.sin(math.radians(89.0)), abs=1e-12)
+    # a grasp and the same grasp turned by pi: one euler2 target, opposite euler targets
+    h = torch.tensor([0.3, 0.3 - math.pi], dtype=torch.float64)
+    assert torch.allclose(encode_angle(h[:1], "euler2"), encode_angle(h[1:], "euler2"), atol=1e-12)
+    assert torch.allclose(encode_angle(h[:1], "euler"), -encode_angle(h[1:], "euler"), atol=1e-12)
+
+
+def test_euler_box_coding_round_trip_ignores_the_anchor_angle():
+    """encode(angle='euler2') is (N, 6): eq. (4)'s four offsets and the absolute angle's two terms."""
+    a = torch.tensor([[100.0, 50.0, 12.0, 8.0, 0.0], [100.0, 50.0, 12.0, 8.0, 1.0]], dtype=torch.float64)
+    g = torch.tensor([[103.0, 48.0, 24.0, 8.0, -1.5], [103.0, 48.0, 24.0, 8.0, -1.5]], dtype=torch.float64)
+    for coding in ("euler", "euler2"):
+        v = encode(g, a, angle=coding)
+        assert v.shape == (2, 6)
+        assert torch.allclose(v[0], v[1])  # the anchors differ only in angle, which the Euler codings do not read
+        assert torch.allclose(v[0, :4], encode(g, a)[0, :4])
+        assert torch.allclose(decode(v, a, angle=coding), g, atol=1e-9)
+    w = (1.0, 1.0, 1.0, 1.0, 10.0)
+    assert torch.allclose(encode(g, a, weights=w, angle="euler2")[:, 4:], 10 * encode_angle(g[:, 4], "euler2"))
+    assert torch.allclose(decode(encode(g, a, weights=w, angle="euler2"), a, weights=w, angle="euler2"), g, atol=1e-9)
+
+
+def test_angle_coding_bad_input_names_the_argument():
+    with pytest.raises(ValueError, match="^angle"):
+        encode_angle(torch.zeros(3), "complex")
+    with pytest.raises(ValueError, match="^theta"):
+        encode_angle(torch.zeros(3, 1), "euler")
+    with pytest.raises(ValueError, match=r"^t: expected shape \(N, 2\)"):
+        decode_angle(torch.zeros(3, 1), "euler2")

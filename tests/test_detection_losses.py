@@ -9,7 +9,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from course_lib.detection.losses import SMOOTH_L1_BETA, detection_loss, smooth_l1
+from course_lib.detection.losses import SMOOTH_L1_BETA, detection_loss, focal_loss, smooth_l1
 
 
 def test_smooth_l1_golden():
@@ -108,3 +108,43 @@ def test_bad_arguments_name_themselves(which, value, name):
         detection_loss(torch.zeros(1), torch.zeros(1, 5), torch.tensor([1]), torch.zeros(1, 5), reg_weight=-1)
     with pytest.raises(ValueError, match="^pred and target"):
         smooth_l1(torch.zeros(2), torch.zeros(3))
+
+
+# --------------------------------------------------------------------------- the focal loss (RetinaNet's class subnet)
+
+
+def test_focal_loss_golden_values():
+    """By hand, alpha 0.25, gamma 2: a positive at p = sigmoid(2) = 0.8808 costs
+    0.25 * (1 - 0.8808)^2 * -ln 0.8808 = 0.25 * 0.014208 * 0.126928 = 4.5085e-4; a negative at the same logit
+    costs 0.75 * 0.8808^2 * -ln(1 - 0.8808) = 0.75 * 0.775803 * 2.126928 = 1.237560."""
+    x = torch.tensor([2.0, 2.0], dtype=torch.float64)
+    got = focal_loss(x, torch.tensor([1.0, 0.0], dtype=torch.float64))
+    assert got.tolist() == pytest.approx([4.5085e-4, 1.237560], rel=1e-4)
+
+
+def test_focal_loss_is_weighted_cross_entropy_at_gamma_zero():
+    g = torch.Generator().manual_seed(0)
+    x, y = torch.randn(50, generator=g), (torch.rand(50, generator=g) > 0.7).double().float()
+    ce = torch.nn.functional.binary_cross_entropy_with_logits(x, y, reduction="none")
+    assert torch.allclose(focal_loss(x, y, alpha=-1, gamma=0.0), ce)
+    assert torch.allclose(focal_loss(x, y, alpha=0.25, gamma=0.0), ce * (0.25 * y + 0.75 * (1 - y)))
+
+
+def test_focal_loss_down_weights_easy_anchors_and_stays_finite():
+    """Well-classified anchors cost far less than under cross-entropy; a logit of 100 gives no inf or NaN."""
+    easy = torch.tensor([-6.0])  # a confident, right negative
+    ce = torch.nn.functional.binary_cross_entropy_with_logits(easy, torch.zeros(1))
+    assert focal_loss(easy, torch.zeros(1), alpha=-1) < 1e-4 * ce
+    big = focal_loss(torch.tensor([100.0, -100.0]), torch.tensor([0.0, 1.0]))
+    assert torch.isfinite(big).all() and big.min() > 10
+
+
+def test_focal_loss_bad_input_names_the_argument():
+    with pytest.raises(ValueError, match="^logits and targets"):
+        focal_loss(torch.zeros(3), torch.zeros(2))
+    with pytest.raises(ValueError, match="^targets"):
+        focal_loss(torch.zeros(2), torch.tensor([0.0, 2.0]))
+    with pytest.raises(ValueError, match="^gamma"):
+        focal_loss(torch.zeros(2), torch.zeros(2), gamma=-1.0)
+    with pytest.raises(ValueError, match="^alpha"):
+        focal_loss(torch.zeros(2), torch.zeros(2), alpha=1.5)

@@ -15,9 +15,21 @@ The centre offsets are taken along the image axes, as the paper writes them
 ``weights[i]`` on encoding and divided by it on decoding (the weights of
 torchvision's box coder; ours to offer, the paper uses none: all 1).
 
-``angle='direct'`` is the paper's coding above.  Issue 12 adds the Euler
-codings (``'euler'``, ``'euler2'``) of the RetinaNet here; until then any other
-value raises ValueError.
+``angle='direct'`` is the paper's coding above.  The RetinaNet's Euler region
+regression (NeuroGrasp, eq. (5)) codes the angle on its own, as a point on the
+unit circle, not relative to the anchor (its anchors have no angle):
+
+* ``'euler'`` (the paper's): ``(t_Im, t_Re) = (sin theta, cos theta)``, decoded
+  as ``theta = atan2(t_Im, t_Re)``;
+* ``'euler2'`` (ours): ``(sin 2 theta, cos 2 theta)``, decoded as
+  ``atan2(t_Im, t_Re) / 2``.  A grasp is the same grasp turned by pi, so only
+  the double angle is continuous over the grasp period: with ``'euler'``,
+  89 deg and -89 deg, nearly the same grasp, sit at opposite ends of the
+  circle.
+
+With an Euler coding :func:`encode` gives (N, 6): the four box offsets of
+eq. (4) and the two angle terms; :func:`decode` reads them back.
+:func:`encode_angle` and :func:`decode_angle` are the angle part alone.
 
 Tensors in, tensors out: torch tensors keep their floating dtype and device
 (the anchors' decide); numpy arrays and lists become float32 tensors on CPU.
@@ -33,10 +45,14 @@ import torch
 from course_lib.checks import check_choice, check_float
 from course_lib.grasp import normalize_angle
 
-__all__ = ["ANGLE_CODINGS", "DEFAULT_WEIGHTS", "MAX_LOG", "wrap_angle", "encode", "decode", "as_box_tensor"]
+__all__ = ["ANGLE_CODINGS", "ANGLE_DIMS", "DEFAULT_WEIGHTS", "MAX_LOG", "wrap_angle", "encode", "decode",
+           "encode_angle", "decode_angle", "as_box_tensor"]
 
-ANGLE_CODINGS = ("direct",)
-"""The angle codings implemented: ``'direct'`` (eq. (5)); issue 12 adds ``'euler'`` and ``'euler2'``."""
+ANGLE_CODINGS = ("direct", "euler", "euler2")
+"""The angle codings: ``'direct'`` (Jiang's eq. (5), relative to the anchor), ``'euler'`` (NeuroGrasp's) and ``'euler2'`` (ours)."""
+
+ANGLE_DIMS = {"direct": 1, "euler": 2, "euler2": 2}
+"""How many numbers each angle coding regresses per rectangle."""
 
 DEFAULT_WEIGHTS = (1.0, 1.0, 1.0, 1.0, 1.0)
 """Offset weights (v_x, v_y, v_w, v_h, v_theta): all 1, the paper's plain eq. (4)-(5)."""
@@ -169,14 +185,17 @@ def encode(gt, anchors, weights=DEFAULT_WEIGHTS, angle="direct") -> torch.Tensor
     g = as_box_tensor(gt, "gt", dtype, a.device, positive_sides=True)
     _check_pair(g, a, "gt", "anchors")
     w = _check_weights(weights, a)
-    v = torch.stack([
+    box = torch.stack([
         (g[:, 0] - a[:, 0]) / a[:, 2],  # eq. (4): v_x = (x - x_a) / w_a
         (g[:, 1] - a[:, 1]) / a[:, 3],  #          v_y = (y - y_a) / h_a
         torch.log(g[:, 2] / a[:, 2]),  #          v_w = log(w / w_a)
         torch.log(g[:, 3] / a[:, 3]),  #          v_h = log(h / h_a)
-        wrap_angle(g[:, 4] - a[:, 4]),  # eq. (5): v_theta = theta - theta_a + k pi, in [-pi/2, pi/2)
     ], dim=1)
-    return v * w
+    if angle == "direct":
+        turn = wrap_angle(g[:, 4] - a[:, 4])[:, None]  # eq. (5): v_theta = theta - theta_a + k pi, in [-pi/2, pi/2)
+    else:
+        turn = encode_angle(g[:, 4], angle)  # the angle alone, on the unit circle
+    return torch.cat([box * w[:4], turn * w[4]], dim=1)
 
 
 def decode(deltas, anchors, weights=DEFAULT_WEIGHTS, max_log=MAX_LOG, angle="direct") -> torch.Tensor:
@@ -198,14 +217,69 @@ def decode(deltas, anchors, weights=DEFAULT_WEIGHTS, max_log=MAX_LOG, angle="dir
     check_choice(angle, "angle", ANGLE_CODINGS)
     dtype, device = _dtype_device(anchors)
     a = as_box_tensor(anchors, "anchors", dtype, device, positive_sides=True)
-    d = as_box_tensor(deltas, "deltas", dtype, a.device)
+    d = _as_deltas(deltas, 4 + ANGLE_DIMS[angle], dtype, a.device)
     _check_pair(d, a, "deltas", "anchors")
     max_log = check_float(max_log, "max_log")
-    v = d / _check_weights(weights, a)
+    w = _check_weights(weights, a)
+    v, t = d[:, :4] / w[:4], d[:, 4:] / w[4]
+    theta = wrap_angle(a[:, 4] + t[:, 0]) if angle == "direct" else decode_angle(t, angle)
     return torch.stack([
         a[:, 0] + v[:, 0] * a[:, 2],  # eq. (4) inverted: x = x_a + v_x w_a
         a[:, 1] + v[:, 1] * a[:, 3],  #                   y = y_a + v_y h_a
         a[:, 2] * torch.exp(v[:, 2].clamp(max=max_log)),  # w = w_a exp(v_w)
         a[:, 3] * torch.exp(v[:, 3].clamp(max=max_log)),  # h = h_a exp(v_h)
-        wrap_angle(a[:, 4] + v[:, 4]),  # eq. (5) inverted: theta = theta_a + v_theta, normalised
+        theta,  # eq. (5) inverted (direct: theta = theta_a + v_theta, normalised; Euler: atan2)
     ], dim=1)
+
+
+def _as_deltas(deltas, width: int, dtype, device) -> torch.Tensor:
+    """(N, width) finite float offsets; ValueError naming ``deltas`` otherwise."""
+    d = torch.as_tensor(np.asarray(deltas) if not isinstance(deltas, torch.Tensor) else deltas)
+    if d.ndim != 2 or d.shape[1] != width:
+        raise ValueError(f"deltas: expected shape (N, {width}) for this angle coding, got {tuple(d.shape)}")
+    d = d.to(dtype=dtype, device=device)
+    if not torch.isfinite(d).all():
+        raise ValueError("deltas: contains NaN or inf")
+    return d
+
+
+def encode_angle(theta, angle: str = "euler2") -> torch.Tensor:
+    """The angle part of a coding on its own: (N, ANGLE_DIMS[angle]) targets of angles theta (N,), radians.
+
+    'direct': theta normalised to [-pi/2, pi/2) (one column); 'euler': NeuroGrasp's eq. (5) targets
+    ``(t_Im, t_Re) = (sin theta, cos theta)``; 'euler2' (ours): ``(sin 2 theta, cos 2 theta)``, the same
+    for theta and theta + pi, as a grasp is.  A float tensor keeps its dtype and device.
+
+    >>> encode_angle(torch.tensor([math.pi / 4]), 'euler2').round(decimals=4) + 0.0  # (sin pi/2, cos pi/2)
+    tensor([[1., 0.]])
+    """
+    check_choice(angle, "angle", ANGLE_CODINGS)
+    t = torch.as_tensor(theta)
+    t = t.to(torch.float32) if not t.is_floating_point() else t
+    if t.ndim != 1:
+        raise ValueError(f"theta: expected shape (N,), got {tuple(t.shape)}")
+    if angle == "direct":
+        return wrap_angle(t)[:, None]
+    k = 1.0 if angle == "euler" else 2.0
+    return torch.stack([torch.sin(k * t), torch.cos(k * t)], dim=1)  # (t_Im, t_Re)
+
+
+def decode_angle(t, angle: str = "euler2") -> torch.Tensor:
+    """Angles (N,) in [-pi/2, pi/2) from the targets (N, ANGLE_DIMS[angle]) that :func:`encode_angle` gives.
+
+    'euler': ``theta = atan2(t_Im, t_Re)`` (eq. (5)), then normalised to the grasp period; 'euler2':
+    ``atan2(t_Im, t_Re) / 2``.  atan2 reads only the direction of ``(t_Im, t_Re)``, so a head's output
+    need not lie on the unit circle.  Gradients flow through.
+
+    >>> decode_angle(torch.tensor([[0.0, -2.0]]), 'euler2')  # 2 theta = pi: theta = pi/2, the same grasp as -pi/2
+    tensor([-1.5708])
+    """
+    check_choice(angle, "angle", ANGLE_CODINGS)
+    t = torch.as_tensor(t)
+    t = t.to(torch.float32) if not t.is_floating_point() else t
+    if t.ndim != 2 or t.shape[1] != ANGLE_DIMS[angle]:
+        raise ValueError(f"t: expected shape (N, {ANGLE_DIMS[angle]}) for angle coding {angle!r}, got {tuple(t.shape)}")
+    if angle == "direct":
+        return wrap_angle(t[:, 0])
+    theta = torch.atan2(t[:, 0], t[:, 1])  # eq. (5): theta = atan2(t_Im, t_Re)
+    return wrap_angle(theta / 2 if angle == "euler2" else theta)

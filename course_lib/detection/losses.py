@@ -1,4 +1,5 @@
-"""Detection losses: smooth L1 on the box offsets and the two-term loss of eq. (1) of Jiang et al. 2021.
+"""Detection losses: smooth L1 on the box offsets, the two-term loss of eq. (1) of Jiang et al. 2021, and the
+focal loss of RetinaNet's class subnet (:func:`focal_loss`, for NeuroGrasp's detector).
 
 Eq. (1) is Faster R-CNN's multi-task loss, for one image's sampled anchors
 (or, in the second stage, proposals) i:
@@ -26,10 +27,46 @@ import torch.nn.functional as F
 
 from course_lib.checks import check_float
 
-__all__ = ["SMOOTH_L1_BETA", "smooth_l1", "detection_loss"]
+__all__ = ["SMOOTH_L1_BETA", "FOCAL_ALPHA", "FOCAL_GAMMA", "smooth_l1", "focal_loss", "detection_loss"]
 
 SMOOTH_L1_BETA = 1.0 / 9
 """Where smooth L1 turns from quadratic to linear: 1/9, the value of Faster R-CNN's RPN (its sigma = 3, beta = 1 / sigma^2)."""
+
+
+FOCAL_ALPHA, FOCAL_GAMMA = 0.25, 2.0
+"""RetinaNet's focal-loss numbers (Lin et al. 2017), which NeuroGrasp's class subnet uses."""
+
+
+def focal_loss(logits, targets, alpha=FOCAL_ALPHA, gamma=FOCAL_GAMMA) -> torch.Tensor:
+    """Elementwise sigmoid focal loss: ``-alpha_t (1 - p_t)^gamma log(p_t)``, the class subnet's loss.
+
+    logits: a tensor of any shape (one logit per anchor and class); targets: the same shape, 1 for the
+    anchor's class, 0 otherwise (values in [0, 1]); alpha in [0, 1] weighs the positives (1 - alpha the
+    negatives), alpha < 0 switches the weighting off; gamma >= 0 (0 gives alpha-weighted binary
+    cross-entropy).  ``p_t`` is the probability given to the right answer, so well-classified anchors
+    (p_t near 1) add almost nothing: RetinaNet's answer to the ~100,000 easy background anchors of one
+    image.  Returns a tensor of the logits' shape; the caller sums it and divides by the number of
+    positive anchors (eq. (6)-(7) of NeuroGrasp).  Computed from ``binary_cross_entropy_with_logits``,
+    so it stays finite for large logits.
+
+    >>> x = torch.tensor([0.0, 0.0])  # p = 0.5 for a positive and a negative anchor
+    >>> focal_loss(x, torch.tensor([1.0, 0.0]))  # 0.25 * 0.25 * ln 2 and 0.75 * 0.25 * ln 2
+    tensor([0.0433, 0.1300])
+    """
+    logits, targets = torch.as_tensor(logits), torch.as_tensor(targets, dtype=torch.as_tensor(logits).dtype)
+    if logits.shape != targets.shape:
+        raise ValueError(f"logits and targets: shapes differ, {tuple(logits.shape)} and {tuple(targets.shape)}")
+    if targets.numel() and (targets.min() < 0 or targets.max() > 1):
+        raise ValueError("targets: expected values in [0, 1] (1 for the anchor's class)")
+    alpha = check_float(alpha, "alpha", high=1.0)
+    gamma = check_float(gamma, "gamma", low=0.0)
+    ce = F.binary_cross_entropy_with_logits(logits, targets, reduction="none")  # -log(p_t)
+    p = torch.sigmoid(logits)
+    p_t = p * targets + (1 - p) * (1 - targets)
+    loss = ce * (1 - p_t) ** gamma
+    if alpha >= 0:
+        loss = loss * (alpha * targets + (1 - alpha) * (1 - targets))  # alpha_t
+    return loss
 
 
 def smooth_l1(pred, target, beta=SMOOTH_L1_BETA) -> torch.Tensor:
