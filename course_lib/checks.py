@@ -52,6 +52,7 @@ import numpy as np
 from course_lib.eventtypes import EVENT_DTYPE
 
 __all__ = [
+    "check_numbers",
     "check_position",
     "MAX_DEPTH_M",
     "MAX_SENSOR_SIDE",
@@ -143,6 +144,25 @@ def check_int(v, name: str, low: int | None = None, high: int | None = None) -> 
 def _short(v: int) -> str:
     s = str(v) if abs(v) < 10**30 else f"an integer of {len(str(abs(v)))} digits"
     return s
+
+
+def check_numbers(values, name: str, positive: bool = False) -> tuple[float, ...]:
+    """A non-empty 1-D sequence of finite numbers as a tuple of floats (``positive``: each > 0).
+
+    The one rule for lists of anchor scales, ratios and angles.  A string, a
+    dict, a scalar or an empty sequence raises ValueError naming ``name``; a
+    bad entry raises it naming ``name[i]``.
+
+    >>> check_numbers([4, 8.0], "scales", positive=True)
+    (4.0, 8.0)
+    """
+    if isinstance(values, (str, bytes, dict)) or np.ndim(values) != 1 or len(values) == 0:
+        raise ValueError(f"{name}: expected a non-empty sequence of numbers, got {values!r:.60}")
+    out = tuple(check_float(v, f"{name}[{i}]") for i, v in enumerate(values))
+    for i, v in enumerate(out):
+        if positive and not v > 0:
+            raise ValueError(f"{name}[{i}]: expected a number > 0, got {v!r}")
+    return out
 
 
 def check_float(v, name: str, low: float | None = None, high: float | None = None) -> float:

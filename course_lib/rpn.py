@@ -72,7 +72,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from course_lib.backbones import FPN, VGG16, init_weights, resnet
-from course_lib.checks import check_choice, check_float, check_int, check_sample, check_seed
+from course_lib.checks import check_choice, check_float, check_int, check_numbers, check_sample, check_seed
 from course_lib.detection.anchors import (ANGLES, BASE_SIZE_PX, RATIOS, SCALES, anchors_per_location, feature_size,
                                           oriented_anchors)
 from course_lib.detection.coding import decode, encode
@@ -292,9 +292,9 @@ class TwoStageGraspDetector(nn.Module):
         self.modality = check_choice(modality, "modality", MODALITIES)
         self.config = check_choice(config, "config", tuple(CONFIGS))
         self.backbone = check_choice(backbone, "backbone", BACKBONES)
-        self.scales = _positive_list(scales, "scales")
-        self.ratios = _positive_list(ratios, "ratios")
-        self.angles = [float(normalize_angle(check_float(a, "angles"))) for a in _as_list(angles, "angles")]
+        self.scales = list(check_numbers(scales, "scales", positive=True))
+        self.ratios = list(check_numbers(ratios, "ratios", positive=True))
+        self.angles = [float(normalize_angle(a)) for a in check_numbers(angles, "angles")]
         self.base_size = check_float(base_size, "base_size", low=1e-3)
         self.settings = _check_settings(settings)
         self.info = dict(info or {})
@@ -660,23 +660,6 @@ def _to_rows(t: torch.Tensor) -> np.ndarray:
     a = t.detach().cpu().numpy().astype(np.float64).reshape(-1, 6)
     a[:, 4] = normalize_angle(a[:, 4])
     return a
-
-
-def _as_list(v, name: str) -> list:
-    if isinstance(v, (str, bytes)) or not hasattr(v, "__iter__"):
-        raise ValueError(f"{name}: expected a non-empty sequence of numbers, got {v!r}")
-    v = list(v)
-    if not v:
-        raise ValueError(f"{name}: expected a non-empty sequence of numbers, got an empty one")
-    return v
-
-
-def _positive_list(v, name: str) -> list:
-    out = [check_float(x, name) for x in _as_list(v, name)]
-    bad = [x for x in out if x <= 0]
-    if bad:
-        raise ValueError(f"{name}: expected positive numbers, got {bad[0]!r}")
-    return out
 
 
 def _check_settings(settings: dict | None) -> dict:

@@ -28,7 +28,7 @@ import math
 import numpy as np
 import torch
 
-from course_lib.checks import check_float, check_int
+from course_lib.checks import check_float, check_int, check_numbers
 from course_lib.grasp import normalize_angle
 
 __all__ = [
@@ -72,22 +72,6 @@ grasp lies inside it (IoU 22.5 / 36 = 0.63), and the scale-8 anchor,
 """
 
 
-def _positive_numbers(values, name: str) -> tuple[float, ...]:
-    """A non-empty sequence of positive finite numbers, as floats; ValueError naming ``name[i]``."""
-    values = _numbers(values, name)
-    for i, v in enumerate(values):
-        if not v > 0:
-            raise ValueError(f"{name}[{i}]: expected a number > 0, got {v!r}")
-    return values
-
-
-def _numbers(values, name: str) -> tuple[float, ...]:
-    """A non-empty sequence of finite numbers, as floats; ValueError naming ``name`` or ``name[i]``."""
-    if isinstance(values, (str, bytes, dict)) or np.ndim(values) != 1 or len(values) == 0:
-        raise ValueError(f"{name}: expected a non-empty sequence of numbers, got {values!r:.60}")
-    return tuple(check_float(v, f"{name}[{i}]") for i, v in enumerate(values))
-
-
 def anchors_per_location(scales=SCALES, ratios=RATIOS, angles=ANGLES) -> int:
     """How many anchors each feature-map cell carries: ``len(scales) * len(ratios) * len(angles)``.
 
@@ -96,8 +80,8 @@ def anchors_per_location(scales=SCALES, ratios=RATIOS, angles=ANGLES) -> int:
     >>> anchors_per_location(scales=(8, 16, 32))
     18
     """
-    return len(_positive_numbers(scales, "scales")) * len(_positive_numbers(ratios, "ratios")) * len(
-        _numbers(angles, "angles"))
+    return len(check_numbers(scales, "scales", positive=True)) * len(check_numbers(ratios, "ratios", positive=True)) * len(
+        check_numbers(angles, "angles"))
 
 
 def feature_size(image_hw, stride) -> tuple[int, int]:
@@ -151,9 +135,9 @@ def oriented_anchors(feature_hw, stride, scales=SCALES, ratios=RATIOS, angles=AN
     stride = check_float(stride, "stride")
     if not stride > 0:
         raise ValueError(f"stride: expected a number > 0, got {stride!r}")
-    scales = _positive_numbers(scales, "scales")
-    ratios = _positive_numbers(ratios, "ratios")
-    angles = tuple(float(t) for t in normalize_angle(_numbers(angles, "angles")))
+    scales = check_numbers(scales, "scales", positive=True)
+    ratios = check_numbers(ratios, "ratios", positive=True)
+    angles = tuple(float(t) for t in normalize_angle(check_numbers(angles, "angles")))
     base_size = check_float(base_size, "base_size")
     if not base_size > 0:
         raise ValueError(f"base_size: expected a number > 0, got {base_size!r}")

@@ -39,7 +39,7 @@ import numpy as np
 import torch
 
 from course_lib import viz
-from course_lib.checks import check_choice, check_float, check_int
+from course_lib.checks import check_choice, check_float, check_int, check_numbers
 from course_lib.detection.anchors import ANGLES, BASE_SIZE_PX, RATIOS, SCALES, feature_size, oriented_anchors
 from course_lib.detection.matching import assign_targets
 from course_lib.grasp import as_grasps
@@ -92,17 +92,11 @@ def scale_colours(scales) -> np.ndarray:
 
 
 def _check_scales(scales, name: str = "scales") -> tuple[float, ...]:
-    s = tuple(check_float(v, f"{name}[{i}]", low=1e-3) for i, v in enumerate(np.atleast_1d(scales)))
-    if not s:
-        raise ValueError(f"{name}: expected at least one anchor scale, got {scales!r}")
-    return s
+    return check_numbers(np.atleast_1d(scales), name, positive=True)
 
 
 def _check_angles(angles, name: str = "angles") -> tuple[float, ...]:
-    a = tuple(check_float(v, f"{name}[{i}]") for i, v in enumerate(np.atleast_1d(angles)))
-    if not a:
-        raise ValueError(f"{name}: expected at least one anchor angle (radians), got {angles!r}")
-    return a
+    return check_numbers(np.atleast_1d(angles), name)
 
 
 def cell_of(xy_px, stride: int = STRIDE) -> tuple[int, int]:
